@@ -1,0 +1,37 @@
+# asmpc developer entry points. Everything runs inside .venv/, created by `make install`.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+TABLES := build/unicycle.h5
+
+.PHONY: install demo test test-all bench clean
+
+install: $(STAMP)
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[dev,bench]'
+	touch $(STAMP)
+
+$(TABLES): examples/unicycle.toml $(STAMP)
+	mkdir -p build
+	$(BIN)/asmpc-build examples/unicycle.toml -o $(TABLES)
+
+demo: $(TABLES)
+	$(BIN)/asmpc-run examples/unicycle.toml --scenario examples/thesis_5_6_2.toml \
+		--tables $(TABLES) --table --plot build/thesis_5_6_2.png --log build/thesis_5_6_2.csv
+	@echo "plot: build/thesis_5_6_2.png   log: build/thesis_5_6_2.csv"
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+test-all: $(STAMP)
+	$(BIN)/python -m pytest -q -m ''
+
+bench: $(TABLES)
+	$(BIN)/python benchmarks/bench_online.py --tables $(TABLES)
+
+clean:
+	rm -rf build .pytest_cache

@@ -1,0 +1,135 @@
+"""Compile a vehicle config into an artifact: cloud + Hausdorff check + value function."""
+
+from __future__ import annotations
+
+import json
+import platform
+import socket
+import time
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+import jax
+import numpy as np
+
+import asmpc
+from asmpc.artifacts_schema import write_artifact
+from asmpc.offline.cloud import Cloud, build_cloud, hausdorff_distance, integrate_sequences
+from asmpc.offline.value import GridTooLarge, ValueSolution, problem_from_config, solve_value
+
+
+class BuildError(ValueError):
+    """The config cannot be compiled (grid too large, empty target set, ...)."""
+
+
+@dataclass(frozen=True)
+class BuildResult:
+    path: str
+    sha256: str
+    seconds: float
+    cloud: Cloud
+    value: ValueSolution
+    cloud_seconds: float
+    epsilon: float
+    hausdorff_bound: float
+    hausdorff_estimate: float
+    reference_points: int
+
+
+class _Progress:
+    """tqdm progress bar over value iterations (stderr), or nothing."""
+
+    def __init__(self, enabled: bool, total: int):
+        self.bar = None
+        if enabled:
+            from tqdm import tqdm
+            self.bar = tqdm(total=total, desc="value iteration", unit="sweep", leave=False)
+        self.done = 0
+
+    def __call__(self, it, residual):
+        if self.bar is not None:
+            self.bar.update(it - self.done)
+            self.bar.set_postfix(residual=f"{residual:.2e}")
+        self.done = it
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def build_cloud_for(cfg, levels=None, resolution=None) -> Cloud:
+    h = cfg.horizon
+    lv = cfg.control_set(levels)
+    res = cfg.cloud.merge_resolution if resolution is None else resolution
+    return build_cloud(cfg.model, cfg.cost, lv, h.segments, h.delta_s, h.substeps_per_segment, res)
+
+
+def build_tables(cfg, out, *, progress: bool = False, devices=None, log=None) -> BuildResult:
+    """Compile ``cfg`` (a VehicleConfig) into the artifact ``out``; returns what was built."""
+    say = log or (lambda msg: None)
+    t0 = time.perf_counter()
+    h = cfg.horizon
+    say(f"cloud: {np.prod(cfg.control_levels)}^{h.segments} sequences over Δ = {h.delta_s} s")
+    cloud = build_cloud_for(cfg)
+    ref = build_cloud_for(cfg, cfg.cloud.reference_levels, tuple(r / 2 for r in cfg.cloud.merge_resolution))
+    eps = cfg.control_epsilon()
+    bound = eps * h.delta_s * float(np.exp(cfg.model.lipschitz_x() * h.delta_s))
+    d_h = hausdorff_distance(cloud.points, ref.points, cfg.model.heading_axes, cfg.cloud.heading_scale_m)
+    fb_seq = np.tile(np.asarray(cfg.runtime.fallback_control, float), (h.segments, 1))[None]
+    fb_paths, _ = integrate_sequences(cfg.model, cfg.cost, fb_seq, h.segment_s, h.substeps_per_segment)
+    t_cloud = time.perf_counter() - t0
+    say(f"cloud: {len(cloud.cost)} points after merging ({t_cloud:.1f} s); "
+        f"Hausdorff estimate {d_h:.3f} vs bound {bound:.3f}")
+
+    problem = problem_from_config(cfg)
+    bar = _Progress(progress, problem.max_iterations)
+    try:
+        value = solve_value(problem, devices=devices, progress=bar)
+    except GridTooLarge as e:
+        raise BuildError(str(e)) from None
+    except ValueError as e:
+        raise BuildError(f"{cfg.source}: {e}") from None
+    finally:
+        bar.close()
+    say(f"value: grid {cfg.value.grid.shape}, {value.iterations} sweeps, residual {value.residual:.2e} "
+        f"({'converged' if value.converged else 'NOT converged'}), {value.seconds:.1f} s")
+    seconds = time.perf_counter() - t0
+    m = cfg.model
+    grid_attrs = cfg.value.grid.to_attrs()
+    attrs = {
+        "/": {"asmpc_version": asmpc.__version__, "created": datetime.now(timezone.utc).isoformat(),
+              "config_toml": cfg.text, "config_sha256": cfg.sha256},
+        "/model": {"name": m.name, "parameters_json": json.dumps(m.parameters(), sort_keys=True),
+                   "state_names": json.dumps(list(m.state_names)), "state_units": json.dumps(list(m.state_units)),
+                   "control_names": json.dumps(list(m.control_names)),
+                   "control_units": json.dumps(list(m.control_units)), "invariance": m.invariance,
+                   "heading_axes": np.asarray(m.heading_axes, np.int64)},
+        "/value": {**grid_attrs, "kind": problem.kind, "dt_s": problem.dt_s, "substeps": problem.substeps,
+                   "running_cost_json": json.dumps({"time": cfg.cost.time, "state": list(cfg.cost.state),
+                                                    "control": list(cfg.cost.control)}),
+                   "target_json": json.dumps(cfg.target.__dict__), "v_max": problem.v_max,
+                   "iterations": value.iterations, "residual": value.residual, "converged": value.converged,
+                   "tolerance": problem.tolerance},
+        "/cloud": {"delta_s": h.delta_s, "segments": h.segments, "integration_step_s": h.segment_s / h.substeps_per_segment,
+                   "merge_resolution": np.asarray(cfg.cloud.merge_resolution), "n_sequences": cloud.n_sequences,
+                   "epsilon": eps, "hausdorff_bound": bound, "hausdorff_estimate": d_h,
+                   "heading_scale_m": cfg.cloud.heading_scale_m, "reference_points": len(ref.cost),
+                   "reference_levels": np.asarray(cfg.cloud.reference_levels, np.int64)},
+        "/runtime": {"budget_us": cfg.runtime.budget_us, "chunk_size": cfg.runtime.chunk_size},
+        "/controls": {"levels_per_axis": np.asarray(cfg.control_levels, np.int64)},
+        "/build": {"seconds": seconds, "cloud_seconds": t_cloud, "value_seconds": value.seconds,
+                   "stencil_seconds": value.stencil_seconds, "devices": value.devices,
+                   "platform": jax.devices()[0].platform, "jax_version": jax.__version__,
+                   "dtype": problem.dtype, "peak_bytes_estimate": value.peak_bytes_estimate,
+                   "host": socket.gethostname(), "python": platform.python_version()},
+    }
+    datasets = {
+        "/value/V": value.V.astype(np.float64 if problem.dtype == "float64" else np.float32),
+        "/controls/levels": cfg.control_set(),
+        "/cloud/points": cloud.points, "/cloud/controls": cloud.controls,
+        "/cloud/cost": cloud.cost, "/cloud/paths": cloud.paths,
+        "/runtime/fallback_controls": fb_seq[0], "/runtime/fallback_point": fb_paths[0, -1],
+    }
+    sha = write_artifact(Path(out), datasets, attrs)
+    return BuildResult(str(out), sha, seconds, cloud, value, t_cloud, eps, bound, d_h, len(ref.cost))

@@ -1,0 +1,176 @@
+"""The AS-MPC step (SPEC §6): move the stored cloud to the sampled state, mask points whose
+path enters an obstacle, evaluate running cost + V at every remaining point by simplex
+interpolation, apply the control sequence of the best point.
+
+SE(2) reduction: V is tabulated over e = the pose relative to the target, so with
+φ = θ - θ_t and R(·) a planar rotation, a body-frame cloud point d = (dx, dy, dθ) lands at
+
+    e_point = (R(-θ_t)(p - p_t) + R(φ) d_xy,  θ - θ_t + dθ)
+
+— one rotation of the cloud per step, for any target. Obstacles are moved into the body
+frame instead of moving every path sample into the world (cheaper: few obstacles, many
+samples). The step never raises: see :class:`~asmpc.online.decision.Status`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from asmpc.numerics.simplex import SimplexInterpolator
+from asmpc.online.decision import Decision, Status
+from asmpc.online.tables import Tables
+
+_TWO_PI = 2.0 * math.pi
+
+
+def _wrap(a):
+    return (a + math.pi) % _TWO_PI - math.pi
+
+
+class Controller:
+    """Set up once per artifact (OSQP-style), then call :meth:`step` every Δ.
+
+    ``budget_us`` / ``chunk_size`` override the artifact's values. The cloud is evaluated in
+    chunks of ``chunk_size`` points (cheapest paths first); when the budget is spent after a
+    chunk, the best point so far is returned with status BUDGET_EXCEEDED.
+    """
+
+    def __init__(self, tables: Tables, budget_us: float | None = None, chunk_size: int | None = None):
+        self.tables = tables
+        self.budget_us = float(tables.budget_us if budget_us is None else budget_us)
+        self.chunk_size = int(tables.chunk_size if chunk_size is None else chunk_size)
+        self._interp = SimplexInterpolator(tables.grid, np)
+        self._Vp = self._interp.pad(tables.V)
+        p = tables.cloud_points
+        self._dx, self._dy, self._dth = (np.ascontiguousarray(p[:, i]) for i in range(3))
+        self._cost = np.ascontiguousarray(tables.cloud_cost)
+        self._px = np.ascontiguousarray(tables.cloud_paths[:, :, 0])
+        self._py = np.ascontiguousarray(tables.cloud_paths[:, :, 1])
+        self._n = len(self._cost)
+        g = tables.grid
+        self._bounds = [(g.lower[i], g.upper[i]) for i in range(g.ndim) if not g.periodic[i]]
+        self._bound_axes = [i for i in range(g.ndim) if not g.periodic[i]]
+        self._v_max = tables.v_max
+        self._nan3 = np.full(3, np.nan)
+        self._buf = np.empty((3, self._n))   # cloud in the target frame, rewritten each step
+
+    # ------------------------------------------------------------------ helpers
+    def _fallback(self, status, t0, state=None, message=""):
+        fp = self.tables.fallback_point
+        if state is not None:
+            c, s = math.cos(state[2]), math.sin(state[2])
+            pred = np.array([state[0] + c * fp[0] - s * fp[1], state[1] + s * fp[0] + c * fp[1],
+                             _wrap(state[2] + fp[2])])
+        else:
+            pred = self._nan3.copy()
+        return Decision(self.tables.fallback_controls.copy(), self.tables.segment_s, pred, math.inf, -1,
+                        status, (time.perf_counter_ns() - t0) / 1e3, 0, message)
+
+    @staticmethod
+    def _pose(v):
+        a = np.asarray(v, dtype=float)
+        if a.shape != (3,) or not np.all(np.isfinite(a)):
+            return None
+        return a
+
+    def relative_pose(self, state, target):
+        """State relative to the target pose (target frame): (ex, ey, eθ)."""
+        ct, st = math.cos(target[2]), math.sin(target[2])
+        ddx, ddy = state[0] - target[0], state[1] - target[1]
+        return ct * ddx + st * ddy, -st * ddx + ct * ddy, _wrap(state[2] - target[2])
+
+    def _in_table(self, e):
+        return all(lo <= e[i] <= hi for i, (lo, hi) in zip(self._bound_axes, self._bounds))
+
+    def value(self, state, target) -> float:
+        """Interpolated V at ``state`` for ``target`` (NaN if invalid or outside the table)."""
+        s, t = self._pose(state), self._pose(target)
+        if s is None or t is None:
+            return math.nan
+        e = self.relative_pose(s, t)
+        if not self._in_table(e):
+            return math.nan
+        return float(self._interp(self._Vp, np.array(e, dtype=float).reshape(3, 1))[0])
+
+    # ------------------------------------------------------------------ the step
+    def step(self, state, target, obstacles=()) -> Decision:
+        """One AS-MPC decision for ``state`` = (x, y, θ) towards ``target`` = (x, y, θ) [m, rad].
+
+        ``obstacles``: iterable of circles (x, y, radius) [m] in the world frame, known now.
+        """
+        t0 = time.perf_counter_ns()
+        try:
+            return self._step(t0, state, target, obstacles)
+        except Exception as exc:   # the control loop must never see an exception
+            s = self._pose(state) if isinstance(state, (list, tuple, np.ndarray)) else None
+            return self._fallback(Status.INTERNAL_ERROR, t0, s, f"{type(exc).__name__}: {exc}")
+
+    def _step(self, t0, state, target, obstacles):
+        s = self._pose(state)
+        if s is None:
+            return self._fallback(Status.INVALID_STATE, t0, None, f"state must be 3 finite numbers, got {state!r}")
+        t = self._pose(target)
+        if t is None:
+            return self._fallback(Status.INVALID_TARGET, t0, s, f"target must be 3 finite numbers, got {target!r}")
+        obs = None
+        if obstacles is not None and len(obstacles):
+            try:
+                obs = np.asarray(obstacles, dtype=float).reshape(-1, 3)
+            except (TypeError, ValueError):
+                obs = None
+            if obs is None or not np.all(np.isfinite(obs)) or np.any(obs[:, 2] < 0):
+                return self._fallback(Status.INVALID_OBSTACLES, t0, s,
+                                      "obstacles must be finite (x, y, radius >= 0) triples")
+        ex, ey, eth = self.relative_pose(s, t)
+        if not self._in_table((ex, ey, eth)):
+            return self._fallback(Status.OUT_OF_TABLE, t0, s,
+                                  f"pose relative to target ({ex:.2f}, {ey:.2f}) m is outside the value grid")
+        phi = s[2] - t[2]
+        c, sn = math.cos(phi), math.sin(phi)
+        pts = self._buf
+        px, py, pth = pts[0], pts[1], pts[2]
+        np.multiply(self._dx, c, out=px)
+        px -= sn * self._dy
+        px += ex
+        np.multiply(self._dx, sn, out=py)
+        py += c * self._dy
+        py += ey
+        np.add(self._dth, eth, out=pth)
+        blocked = None
+        if obs is not None:
+            cb, sb = math.cos(s[2]), math.sin(s[2])
+            blocked = np.zeros(self._n, dtype=bool)
+            for ox, oy, r in obs:
+                bx = cb * (ox - s[0]) + sb * (oy - s[1])
+                by = -sb * (ox - s[0]) + cb * (oy - s[1])
+                d2 = (self._px - bx) ** 2 + (self._py - by) ** 2
+                blocked |= (d2 <= r * r).any(axis=1)
+        budget_ns = self.budget_us * 1e3
+        best_j, best_i, evaluated, status = math.inf, -1, 0, Status.OK
+        for lo in range(0, self._n, self.chunk_size):
+            hi = min(lo + self.chunk_size, self._n)
+            v = self._interp(self._Vp, pts[:, lo:hi])
+            j = self._cost[lo:hi] + v
+            if blocked is not None:
+                j = np.where(blocked[lo:hi], math.inf, j)
+            k = int(np.argmin(j))
+            if j[k] < best_j:
+                best_j, best_i = float(j[k]), lo + k
+            evaluated = hi
+            if hi < self._n and time.perf_counter_ns() - t0 > budget_ns:
+                status = Status.BUDGET_EXCEEDED
+                break
+        if best_i < 0 or not math.isfinite(best_j):
+            return self._fallback(Status.ALL_BLOCKED, t0, s, "every cloud path enters an obstacle")
+        if best_j - self._cost[best_i] >= self._v_max:
+            return self._fallback(Status.UNREACHABLE, t0, s, "no cloud point can reach the target (V = v_max)")
+        cb, sb = math.cos(s[2]), math.sin(s[2])
+        dx, dy = self._dx[best_i], self._dy[best_i]
+        pred = np.array([s[0] + cb * dx - sb * dy, s[1] + sb * dx + cb * dy, _wrap(s[2] + self._dth[best_i])])
+        elapsed = (time.perf_counter_ns() - t0) / 1e3
+        return Decision(self.tables.cloud_controls[best_i], self.tables.segment_s, pred, best_j, best_i,
+                        status, elapsed, evaluated,
+                        "" if status is Status.OK else f"budget {self.budget_us:.0f} us spent after {evaluated} points")

@@ -1,0 +1,1 @@
+"""Human-facing output: PNG plots and text tables of missions and artifacts."""
