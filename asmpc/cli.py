@@ -191,3 +191,7 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
                    f"statuses {res.statuses}")
         click.echo(f"  tables {tables_path} ({tables.sha256[:12]}…)")
     sys.exit(0 if res.reached else 1)
+if __name__ == "__main__":  # python -m asmpc.cli {build,run,inspect} ...
+    import sys as _sys
+    _cmd = _sys.argv.pop(1) if len(_sys.argv) > 1 else ""
+    {"build": build_main, "run": run_main, "inspect": inspect_main}.get(_cmd, lambda: (print("usage: python -m asmpc.cli build|run|inspect ..."), _sys.exit(2)))()

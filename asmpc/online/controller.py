@@ -71,7 +71,10 @@ class Controller:
 
     @staticmethod
     def _pose(v):
-        a = np.asarray(v, dtype=float)
+        try:
+            a = np.asarray(v, dtype=float)
+        except (TypeError, ValueError):
+            return None
         if a.shape != (3,) or not np.all(np.isfinite(a)):
             return None
         return a
@@ -105,7 +108,7 @@ class Controller:
         try:
             return self._step(t0, state, target, obstacles)
         except Exception as exc:   # the control loop must never see an exception
-            s = self._pose(state) if isinstance(state, (list, tuple, np.ndarray)) else None
+            s = self._pose(state)
             return self._fallback(Status.INTERNAL_ERROR, t0, s, f"{type(exc).__name__}: {exc}")
 
     def _step(self, t0, state, target, obstacles):

@@ -1,0 +1,65 @@
+"""Shared fixtures: a small, fast vehicle config and the default tables (built once)."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
+
+
+def edit_toml(text: str, **keys) -> str:
+    """Replace ``key = value`` lines (first match of each key) in a TOML text."""
+    for k, v in keys.items():
+        text, n = re.subn(rf"^{k} = .*$", f"{k} = {v}", text, count=1, flags=re.M)
+        assert n == 1, k
+    return text
+
+
+@pytest.fixture(scope="session")
+def default_config_text() -> str:
+    return (EXAMPLES / "unicycle.toml").read_text()
+
+
+@pytest.fixture(scope="session")
+def small_config_text(default_config_text) -> str:
+    """The unicycle on a coarse grid and a small control set: builds in a few seconds."""
+    return edit_toml(default_config_text, levels="[3, 2]", segments="2", points="[31, 31, 16]",
+                     reference_levels="[5, 3]", max_iterations="300", tolerance="1e-5")
+
+
+@pytest.fixture(scope="session")
+def small_config(small_config_text, tmp_path_factory):
+    from asmpc.config import load_vehicle_config
+    p = tmp_path_factory.mktemp("cfg") / "small.toml"
+    p.write_text(small_config_text)
+    return load_vehicle_config(p)
+
+
+@pytest.fixture(scope="session")
+def small_build(small_config, tmp_path_factory):
+    from asmpc.offline import build_tables
+    out = tmp_path_factory.mktemp("tables") / "small.h5"
+    return build_tables(small_config, out)
+
+
+@pytest.fixture(scope="session")
+def small_tables(small_build):
+    from asmpc.online import load_tables
+    return load_tables(small_build.path)
+
+
+@pytest.fixture(scope="session")
+def default_config():
+    from asmpc.config import load_vehicle_config
+    return load_vehicle_config(EXAMPLES / "unicycle.toml")
+
+
+@pytest.fixture(scope="session")
+def default_build(default_config, tmp_path_factory):
+    from asmpc.offline import build_tables
+    out = tmp_path_factory.mktemp("tables") / "unicycle.h5"
+    return build_tables(default_config, out)

@@ -1,0 +1,127 @@
+"""The online step: decisions, SE(2) transform, obstacles, budget, statused fallbacks."""
+
+import math
+
+import numpy as np
+import pytest
+
+from asmpc.numerics import simplex_interpolate
+from asmpc.online import Controller, Status
+
+TARGET = (3.0, 2.0, 1.0)
+
+
+@pytest.fixture(scope="module")
+def ctl(small_tables):
+    return Controller(small_tables)
+
+
+def _brute_force(tables, state, target, blocked=None):
+    """Reference: move every cloud point to the world, then to the target frame, evaluate V."""
+    p = tables.cloud_points
+    x, y, th = state
+    wx = x + np.cos(th) * p[:, 0] - np.sin(th) * p[:, 1]
+    wy = y + np.sin(th) * p[:, 0] + np.cos(th) * p[:, 1]
+    wth = th + p[:, 2]
+    tx, ty, tth = target
+    ex = np.cos(tth) * (wx - tx) + np.sin(tth) * (wy - ty)
+    ey = -np.sin(tth) * (wx - tx) + np.cos(tth) * (wy - ty)
+    eth = (wth - tth + np.pi) % (2 * np.pi) - np.pi
+    J = tables.cloud_cost + simplex_interpolate(tables.V, tables.grid, np.column_stack([ex, ey, eth]))
+    if blocked is not None:
+        J = np.where(blocked, np.inf, J)
+    return J
+
+
+def test_step_picks_the_argmin_of_cost_plus_value(ctl, small_tables):
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        s = (rng.uniform(-3, 6), rng.uniform(-3, 5), rng.uniform(-np.pi, np.pi))
+        d = ctl.step(s, TARGET)
+        assert d.status is Status.OK
+        J = _brute_force(small_tables, s, TARGET)
+        assert d.index == int(np.argmin(J)) and d.value == pytest.approx(J.min(), abs=1e-9)
+        np.testing.assert_array_equal(d.controls, small_tables.cloud_controls[d.index])
+        p = small_tables.cloud_points[d.index]
+        assert d.predicted_state[0] == pytest.approx(s[0] + math.cos(s[2]) * p[0] - math.sin(s[2]) * p[1])
+
+
+def test_decision_is_invariant_under_a_rigid_motion_of_state_and_target(ctl):
+    """SE(2) invariance: moving state and target together changes nothing but the frame."""
+    s, t = np.array([0.5, -1.0, 0.3]), np.array(TARGET)
+    d0 = ctl.step(s, t)
+    a, off = 0.7, np.array([10.0, -4.0])
+    R = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+    s1 = np.r_[R @ s[:2] + off, s[2] + a]
+    t1 = np.r_[R @ t[:2] + off, t[2] + a]
+    d1 = ctl.step(s1, t1)
+    assert d1.index == d0.index and d1.value == pytest.approx(d0.value, abs=1e-9)
+
+
+def test_obstacles_mask_points_whose_path_enters_them(ctl, small_tables):
+    s = (0.0, 0.0, 0.0)
+    free = ctl.step(s, TARGET)
+    ox, oy = free.predicted_state[:2]
+    obs = [(ox, oy, 0.3)]
+    d = ctl.step(s, TARGET, obs)
+    assert d.status is Status.OK and d.index != free.index
+    p = small_tables.cloud_paths[d.index]            # body frame == world frame at s = 0
+    assert np.all(np.hypot(p[:, 0] - ox, p[:, 1] - oy) > 0.3)
+    blocked = np.any(np.hypot(small_tables.cloud_paths[:, :, 0] - ox, small_tables.cloud_paths[:, :, 1] - oy) <= 0.3,
+                     axis=1)
+    assert d.index == int(np.argmin(_brute_force(small_tables, s, TARGET, blocked)))
+
+
+def _assert_fallback(d, status, tables):
+    assert d.status is status and d.is_fallback and d.index == -1 and d.value == math.inf
+    np.testing.assert_array_equal(d.controls, tables.fallback_controls)
+    assert d.message
+
+
+@pytest.mark.parametrize("state", [(np.nan, 0, 0), (0, np.inf, 0), (0, 0, -np.inf), (1, 2), "abc", None,
+                                   (1, 2, 3, 4), [[1, 2, 3]]])
+def test_bad_states_get_a_statused_fallback(ctl, small_tables, state):
+    _assert_fallback(ctl.step(state, TARGET), Status.INVALID_STATE, small_tables)
+
+
+@pytest.mark.parametrize("target", [(np.nan, 0, 0), (0, 0), None])
+def test_bad_targets_get_a_statused_fallback(ctl, small_tables, target):
+    _assert_fallback(ctl.step((0, 0, 0), target), Status.INVALID_TARGET, small_tables)
+
+
+@pytest.mark.parametrize("obs", [[(1, 1)], [(np.nan, 1, 1)], [(1, 1, -1)], "xyz"])
+def test_bad_obstacles_get_a_statused_fallback(ctl, small_tables, obs):
+    _assert_fallback(ctl.step((0, 0, 0), TARGET, obs), Status.INVALID_OBSTACLES, small_tables)
+
+
+def test_state_outside_the_table_gets_a_fallback_with_a_prediction(ctl, small_tables):
+    d = ctl.step((500.0, 0.0, 0.0), TARGET)
+    _assert_fallback(d, Status.OUT_OF_TABLE, small_tables)
+    fp = small_tables.fallback_point
+    np.testing.assert_allclose(d.predicted_state, [500.0 + fp[0], fp[1], fp[2]], atol=1e-12)
+
+
+def test_cloud_fully_blocked_gets_a_fallback(ctl, small_tables):
+    _assert_fallback(ctl.step((0, 0, 0), TARGET, [(0.0, 0.0, 50.0)]), Status.ALL_BLOCKED, small_tables)
+
+
+def test_budget_exhausted_returns_best_so_far(small_tables):
+    c = Controller(small_tables, budget_us=1e-3, chunk_size=10)
+    d = c.step((0.0, 0.0, 0.0), TARGET)
+    assert d.status is Status.BUDGET_EXCEEDED and not d.is_fallback
+    assert d.evaluated == 10                     # stopped after the first chunk
+    J = _brute_force(small_tables, (0.0, 0.0, 0.0), TARGET)
+    assert d.index == int(np.argmin(J[:10]))
+
+
+def test_internal_errors_are_caught_and_statused(small_tables):
+    c = Controller(small_tables)
+    c._Vp = None                                 # sabotage: interpolation will raise
+    d = c.step((0.0, 0.0, 0.0), TARGET)
+    assert d.status is Status.INTERNAL_ERROR and "Error" in d.message and d.is_fallback
+
+
+def test_value_query(ctl):
+    assert ctl.value(TARGET, TARGET) == 0.0
+    assert ctl.value((0, 0, 0), TARGET) > 0
+    assert math.isnan(ctl.value((np.nan, 0, 0), TARGET)) and math.isnan(ctl.value((900, 0, 0), TARGET))
