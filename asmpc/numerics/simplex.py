@@ -53,8 +53,8 @@ def _sorting_network(n: int):
 class SimplexInterpolator:
     """Simplex interpolation on one :class:`GridSpec`, constants precomputed once.
 
-    Points are passed axis-first, shape ``(n, ...)`` (rows contiguous: this is several
-    times faster in numpy than ``(..., n)``). ``xp`` is numpy (runtime) or jax.numpy
+    Points are passed axis-first, shape ``(n, N)`` (rows contiguous: several times faster
+    in numpy than ``(N, n)``). ``xp`` is numpy (runtime) or jax.numpy
     (compiler); ``dtype`` the float type of points.
     """
 
@@ -74,40 +74,53 @@ class SimplexInterpolator:
         self._network = _sorting_network(grid.ndim)
         self._idt = np.int64 if xp is np else np.int32
         self._offs = xp.asarray(offs.astype(self._idt))
-        self._lower = [float(v) for v in grid.lower]
-        self._inv = [float(v) for v in 1.0 / grid.spacing]
-        self._n = [float(v) for v in grid.shape]
-        self._inv_n = [1.0 / float(v) for v in grid.shape]
-        self._bmax = [float(s - 1 if p else s - 2) for s, p in zip(grid.shape, per)]
-        self._stride = [float(v) for v in pstrides]
+        n = grid.ndim
+        shape = np.asarray(grid.shape, dtype=float)
+        big = 2.0 ** 40       # the "period" of a non-periodic row: a no-op once it is clamped
+        col = lambda v: xp.asarray(np.asarray(v, dtype=dtype).reshape(n, 1))  # noqa: E731
+        #: grid units = (state - lower) * inv_spacing (exposed so callers can fold the scaling
+        #: into their own transforms, as the runtime does)
+        self.lower = np.asarray(grid.lower, dtype=float)
+        self.inv_spacing = 1.0 / grid.spacing
+        self._lo, self._inv = col(self.lower), col(self.inv_spacing)
+        self._clip_lo = col(np.where(per, -np.inf, 0.0))
+        self._clip_hi = col(np.where(per, np.inf, shape - 1.0))
+        self._period = col(np.where(per, shape, big))
+        self._inv_period = col(1.0 / np.where(per, shape, big))
+        self._bmax = col(np.where(per, shape - 1.0, shape - 2.0))
+        self._pstr = xp.asarray(pstrides.astype(dtype))
+        self._pi = np.array([i for i, _ in self._pairs], dtype=np.int64)
+        self._pj = np.array([j for _, j in self._pairs], dtype=np.int64)
+        self._bits = xp.asarray((1 << np.arange(len(self._pairs))).astype(dtype))
 
     def stencil(self, points):
-        """Padded flat vertex indices and weights, both (n+1, ...), for ``points`` (n, ...)."""
+        """Padded flat vertex indices and weights, both (n+1, N), for ``points`` (n, N)."""
+        return self.stencil_grid_units((points - self._lo) * self._inv)
+
+    def _locate(self, g):
+        """Padded flat vertex indices (n+1, N) and the sorted fractions (list of n rows)."""
         xp = self.xp
+        g = xp.minimum(xp.maximum(g, self._clip_lo), self._clip_hi)      # non-periodic rows: clamp
+        g = g - self._period * xp.floor(g * self._inv_period)            # periodic rows: wrap
+        base = xp.minimum(xp.floor(g), self._bmax)
+        f = g - base
         n = self.grid.ndim
-        base_flat = 0.0
-        fr = []
-        for i in range(n):
-            g = (points[i] - self._lower[i]) * self._inv[i]
-            if self.periodic[i]:
-                g = g - self._n[i] * xp.floor(g * self._inv_n[i])
-            else:
-                g = xp.minimum(xp.maximum(g, 0.0), self._n[i] - 1.0)
-            b = xp.minimum(xp.floor(g), self._bmax[i])
-            fr.append(g - b)
-            base_flat = base_flat + b * self._stride[i]
         if n > 1:
-            code = 0
-            for bit, (i, j) in enumerate(self._pairs):
-                code = code + (fr[i] >= fr[j]) * (1 << bit)
+            code = (self._bits @ (f[self._pi] >= f[self._pj])).astype(self._idt)
         else:
-            code = xp.zeros(xp.shape(fr[0]), dtype=self._idt)
-        s = list(fr)
+            code = xp.zeros(f.shape[1:], dtype=self._idt)
+        s = [f[i] for i in range(n)]
         for i, j in self._network:           # sort descending
             s[i], s[j] = xp.maximum(s[i], s[j]), xp.minimum(s[i], s[j])
-        weights = xp.stack([1.0 - s[0]] + [s[k] - s[k + 1] for k in range(n - 1)] + [s[-1]])
-        flat = base_flat.astype(self._idt) + xp.take(self._offs, code, axis=1)
-        return flat, weights
+        flat = (self._pstr @ base).astype(self._idt) + xp.take(self._offs, code, axis=1)
+        return flat, s
+
+    def stencil_grid_units(self, g):
+        """As :meth:`stencil` for coordinates already in grid units, (n, N)."""
+        xp = self.xp
+        flat, s = self._locate(g)
+        ladder = xp.stack([xp.ones_like(s[0])] + s + [xp.zeros_like(s[0])])
+        return flat, ladder[:-1] - ladder[1:]
 
     def pad(self, values):
         """Values of shape ``grid.shape`` (or flat) -> flat padded array (periodic node copied)."""
@@ -126,12 +139,22 @@ class SimplexInterpolator:
         return idx.ravel()
 
     def __call__(self, padded_values, points):
-        """Interpolate flat padded values (see :meth:`pad`) at ``points`` (n, ...)."""
-        flat, w = self.stencil(points)
-        return (w * self.xp.take(padded_values, flat)).sum(axis=0)
+        """Interpolate flat padded values (see :meth:`pad`) at ``points`` (n, N)."""
+        return self.interpolate_grid_units(padded_values, (points - self._lo) * self._inv)
+
+    def interpolate_grid_units(self, padded_values, g):
+        """Σ_k w_k V(v_k) summed by parts: V(v_0) + Σ_k f_(k) (V(v_k) - V(v_{k-1}))."""
+        flat, s = self._locate(g)
+        v = self.xp.take(padded_values, flat)
+        d = v[1:] - v[:-1]
+        out = v[0]
+        for k in range(len(s)):
+            out = out + s[k] * d[k]
+        return out
 
 
 def simplex_interpolate(values, grid: GridSpec, points, xp=np):
     """One-shot interpolation of ``values`` (``grid.shape``) at ``points`` (..., n)."""
     it = SimplexInterpolator(grid, xp, dtype=points.dtype)
-    return it(it.pad(values), xp.moveaxis(points, -1, 0))
+    flat_pts = xp.reshape(points, (-1, grid.ndim)).T
+    return xp.reshape(it(it.pad(values), flat_pts), points.shape[:-1])

@@ -50,12 +50,16 @@ class Controller:
         self._px = np.ascontiguousarray(tables.cloud_paths[:, :, 0])
         self._py = np.ascontiguousarray(tables.cloud_paths[:, :, 1])
         self._n = len(self._cost)
+        self._bb = np.stack([self._px.min(axis=1), self._py.min(axis=1), self._px.max(axis=1), self._py.max(axis=1)])
+        self._reach = float(np.sqrt(self._px ** 2 + self._py ** 2).max())
         g = tables.grid
         self._bounds = [(g.lower[i], g.upper[i]) for i in range(g.ndim) if not g.periodic[i]]
         self._bound_axes = [i for i in range(g.ndim) if not g.periodic[i]]
         self._v_max = tables.v_max
         self._nan3 = np.full(3, np.nan)
-        self._buf = np.empty((3, self._n))   # cloud in the target frame, rewritten each step
+        self._buf = np.empty((3, self._n))   # cloud in the target frame (grid units), per step
+        self._lo = [float(v) for v in self._interp.lower]
+        self._inv = [float(v) for v in self._interp.inv_spacing]
 
     # ------------------------------------------------------------------ helpers
     def _fallback(self, status, t0, state=None, message=""):
@@ -131,17 +135,20 @@ class Controller:
         if not self._in_table((ex, ey, eth)):
             return self._fallback(Status.OUT_OF_TABLE, t0, s,
                                   f"pose relative to target ({ex:.2f}, {ey:.2f}) m is outside the value grid")
+        # cloud in the target frame, directly in grid units: g = (e - lower) * inv_spacing
         phi = s[2] - t[2]
+        kx, ky, kt = self._inv
         c, sn = math.cos(phi), math.sin(phi)
         pts = self._buf
-        px, py, pth = pts[0], pts[1], pts[2]
-        np.multiply(self._dx, c, out=px)
-        px -= sn * self._dy
-        px += ex
-        np.multiply(self._dx, sn, out=py)
-        py += c * self._dy
-        py += ey
-        np.add(self._dth, eth, out=pth)
+        gx, gy, gt = pts[0], pts[1], pts[2]
+        np.multiply(self._dx, c * kx, out=gx)
+        gx -= (sn * kx) * self._dy
+        gx += (ex - self._lo[0]) * kx
+        np.multiply(self._dx, sn * ky, out=gy)
+        gy += (c * ky) * self._dy
+        gy += (ey - self._lo[1]) * ky
+        np.multiply(self._dth, kt, out=gt)
+        gt += (eth - self._lo[2]) * kt
         blocked = None
         if obs is not None:
             cb, sb = math.cos(s[2]), math.sin(s[2])
@@ -149,13 +156,19 @@ class Controller:
             for ox, oy, r in obs:
                 bx = cb * (ox - s[0]) + sb * (oy - s[1])
                 by = -sb * (ox - s[0]) + cb * (oy - s[1])
-                d2 = (self._px - bx) ** 2 + (self._py - by) ** 2
-                blocked |= (d2 <= r * r).any(axis=1)
+                if math.hypot(bx, by) > r + self._reach:
+                    continue                      # out of reach of every path
+                # broad phase: only paths whose bounding box meets the circle's box
+                near = np.flatnonzero((self._bb[0] <= bx + r) & (self._bb[2] >= bx - r) &
+                                      (self._bb[1] <= by + r) & (self._bb[3] >= by - r))
+                if len(near):
+                    d2 = (self._px[near] - bx) ** 2 + (self._py[near] - by) ** 2
+                    blocked[near] |= (d2 <= r * r).any(axis=1)
         budget_ns = self.budget_us * 1e3
         best_j, best_i, evaluated, status = math.inf, -1, 0, Status.OK
         for lo in range(0, self._n, self.chunk_size):
             hi = min(lo + self.chunk_size, self._n)
-            v = self._interp(self._Vp, pts[:, lo:hi])
+            v = self._interp.interpolate_grid_units(self._Vp, pts[:, lo:hi])
             j = self._cost[lo:hi] + v
             if blocked is not None:
                 j = np.where(blocked[lo:hi], math.inf, j)
