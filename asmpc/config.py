@@ -179,6 +179,7 @@ class ValueConfig:
     v_max: float            # value of "cannot reach" (cost units)
     dtype: str              # "float64" or "float32"
     max_memory_gb: float    # refuse builds whose estimate exceeds this
+    constraints: object = None   # asmpc.offline.transitions.Constraints (obstacles, state box) or None
 
 
 @dataclass(frozen=True)
@@ -228,6 +229,40 @@ class VehicleConfig:
         half = [(hi[i] - lo[i]) / (2 * (levels[i] - 1)) if levels[i] > 1 else (hi[i] - lo[i]) / 2
                 for i in range(len(levels))]
         return float(np.sqrt(np.sum(np.square(half))))
+
+
+def _constraints(v: "_Reader", n: int, target: TargetConfig):
+    """[[value.obstacles]] (circles on axes 0, 1 in the target frame) and a state box."""
+    from asmpc.models.constraints import Constraints
+    raw = v.get("obstacles", [])
+    if not isinstance(raw, list):
+        raise v.error("obstacles", raw, "an array of tables [[value.obstacles]]")
+    obs = []
+    for i, o in enumerate(raw):
+        if not isinstance(o, dict):
+            raise v.error(f"obstacles[{i}]", o, "a table with center = [x, y] and radius")
+        r = _Reader(o, v.source, v.key(f"obstacles[{i}]."))
+        c = r.vector("center", 2)
+        rad = r.number("radius", low=0, low_open=True)
+        r.check_unknown()
+        if target.kind != "none" and math.hypot(*c) <= rad + (target.position_tolerance_m or target.radius):
+            raise ConfigError(v.source, v.key(f"obstacles[{i}]"), o,
+                              "an obstacle clear of the target set (it covers the target: the mission "
+                              "could never end; obstacles are in the target frame, the target at the origin)")
+        obs.append((float(c[0]), float(c[1]), float(rad)))
+    lo = v.get("state_lower", None)
+    hi = v.get("state_upper", None)
+    if (lo is None) != (hi is None):
+        raise v.error("state_lower" if lo is None else "state_upper", lo if lo is None else hi,
+                      "both value.state_lower and value.state_upper, or neither")
+    if lo is not None:
+        lo = v.vector("state_lower", n)
+        hi = v.vector("state_upper", n)
+        if not all(h > l for l, h in zip(lo, hi)):
+            raise v.error("state_upper", hi, "each upper bound > its lower bound")
+    if not obs and lo is None:
+        return None
+    return Constraints(tuple(obs), tuple(map(float, lo)) if lo else None, tuple(map(float, hi)) if hi else None)
 
 
 def load_vehicle_config(path, text: str | None = None) -> VehicleConfig:
@@ -308,7 +343,8 @@ def load_vehicle_config(path, text: str | None = None) -> VehicleConfig:
         tolerance=float(v.number("tolerance", 1e-6, low=0, low_open=True)),
         v_max=float(v.number("v_max", 1000.0, low=0, low_open=True)),
         dtype=v.string("dtype", "float64", choices=("float64", "float32")),
-        max_memory_gb=float(v.number("max_memory_gb", 8.0, low=0, low_open=True)))
+        max_memory_gb=float(v.number("max_memory_gb", 8.0, low=0, low_open=True)),
+        constraints=_constraints(v, n, target))
     v.check_unknown()
 
     cl = r.table("cloud", required=False)

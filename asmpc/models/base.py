@@ -20,6 +20,8 @@ class Model(Protocol):
     #: "translation": invariant to translation of every axis in ``translation_axes``.
     invariance: ClassVar[str]
     heading_axes: ClassVar[tuple[int, ...]]
+    #: state axes f does not depend on (translation invariance); the DP exploits them
+    translation_axes: ClassVar[tuple[int, ...]]
 
     def f(self, x, u, xp=np): ...
     def control_bounds(self) -> tuple[np.ndarray, np.ndarray]: ...

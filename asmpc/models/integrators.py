@@ -23,6 +23,10 @@ class SingleIntegrator:
     heading_axes: ClassVar[tuple[int, ...]] = ()
 
     @property
+    def translation_axes(self):
+        return tuple(range(self.dim))
+
+    @property
     def state_names(self):
         return tuple(f"x{i}" for i in range(self.dim))
 
@@ -63,6 +67,7 @@ class DoubleIntegrator:
     control_units: ClassVar[tuple[str, ...]] = ("m/s^2",)
     invariance: ClassVar[str] = "none"
     heading_axes: ClassVar[tuple[int, ...]] = ()
+    translation_axes: ClassVar[tuple[int, ...]] = (0,)
 
     def f(self, x, u, xp=np):
         return xp.stack([x[..., 1], u[..., 0] + 0.0 * x[..., 0]], axis=-1)

@@ -28,6 +28,8 @@ class Unicycle:
     control_units: ClassVar[tuple[str, ...]] = ("rad/s", "m/s")
     invariance: ClassVar[str] = "se2"
     heading_axes: ClassVar[tuple[int, ...]] = (2,)
+    #: f does not depend on these state axes (the DP's shift fast path uses it)
+    translation_axes: ClassVar[tuple[int, ...]] = (0, 1)
 
     def __post_init__(self):
         if not (0.0 <= self.min_speed_mps <= self.max_speed_mps and self.max_speed_mps > 0):
