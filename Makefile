@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install -q -e '.[dev,bench]'
 	touch $(STAMP)
 
-$(TABLES): examples/unicycle.toml $(STAMP)
+$(TABLES): examples/unicycle.toml $(wildcard asmpc/offline/*.py asmpc/artifacts_schema/*.py asmpc/numerics/*.py) $(STAMP)
 	mkdir -p build
 	$(BIN)/asmpc-build examples/unicycle.toml -o $(TABLES)
 
@@ -32,6 +32,7 @@ test-all: $(STAMP)
 
 bench: $(TABLES)
 	$(BIN)/python benchmarks/bench_online.py --tables $(TABLES)
+	$(BIN)/python benchmarks/bench_offline.py --tables $(TABLES)
 
 clean:
 	rm -rf build .pytest_cache

@@ -179,7 +179,15 @@ class ValueConfig:
     v_max: float            # value of "cannot reach" (cost units)
     dtype: str              # "float64" or "float32"
     max_memory_gb: float    # refuse builds whose estimate exceeds this
-    constraints: object = None   # asmpc.offline.transitions.Constraints (obstacles, state box) or None
+    constraints: object = None   # asmpc.models.constraints.Constraints (obstacles, state box) or None
+    horizon_s: float | None = None   # None: V (first exit / infinite); T: time-indexed V_T tables
+
+
+@dataclass(frozen=True)
+class BackwardConfig:
+    """Time-to-reach table of a set C (target-relative), up to ``horizon_s`` (RAS-MPC's A_b)."""
+    target: "TargetConfig"
+    horizon_s: float
 
 
 @dataclass(frozen=True)
@@ -208,6 +216,8 @@ class VehicleConfig:
     value: ValueConfig
     cloud: CloudConfig
     runtime: RuntimeConfig
+    terminal_weights: tuple = ()          # ½ Σ w_i e_i² at the end of a finite horizon
+    backward: BackwardConfig | None = None
 
     @property
     def sha256(self) -> str:
@@ -229,6 +239,25 @@ class VehicleConfig:
         half = [(hi[i] - lo[i]) / (2 * (levels[i] - 1)) if levels[i] > 1 else (hi[i] - lo[i]) / 2
                 for i in range(len(levels))]
         return float(np.sqrt(np.sum(np.square(half))))
+
+
+def _target(t: "_Reader", model, default_kind=None) -> TargetConfig:
+    kind = t.string("kind", default_kind or ("pose" if model.invariance == "se2" else "ball"),
+                    choices=("pose", "ball", "none"))
+    if kind == "pose":
+        if model.invariance != "se2":
+            raise t.error("kind", kind, "'ball' or 'none' for a model without heading")
+        target = TargetConfig(kind, position_tolerance_m=float(t.number("position_tolerance_m", low=0, low_open=True)),
+                              heading_tolerance_rad=float(t.number("heading_tolerance_rad", low=0, low_open=True)))
+    elif kind == "ball":
+        target = TargetConfig(kind, radius=float(t.number("radius", low=0)))
+    else:
+        target = TargetConfig(kind)
+    return target
+
+
+def _multiple(a: float, b: float) -> bool:
+    return abs(a / b - round(a / b)) < 1e-9 and round(a / b) >= 1
 
 
 def _constraints(v: "_Reader", n: int, target: TargetConfig):
@@ -305,23 +334,15 @@ def load_vehicle_config(path, text: str | None = None) -> VehicleConfig:
         time=float(k.number("time", 1.0, low=0)),
         state=tuple(float(x) for x in k.vector("state", n, [0.0] * n, low=0)),
         control=tuple(float(x) for x in k.vector("control", nu, [0.0] * nu, low=0)))
+    terminal = tuple(float(x) for x in k.vector("terminal", n, [0.0] * n, low=0))
     k.check_unknown()
     if model.invariance == "se2" and cost.depends_on_state:
         raise ConfigError(source, "cost.state", list(cost.state),
                           "zeros for an SE(2)-invariant model (the cloud's running cost must not depend on pose)")
 
-    t = r.table("target")
-    kind = t.string("kind", "pose" if model.invariance == "se2" else "ball", choices=("pose", "ball", "none"))
-    if kind == "pose":
-        if model.invariance != "se2":
-            raise t.error("kind", kind, "'ball' or 'none' for a model without heading")
-        target = TargetConfig(kind, position_tolerance_m=float(t.number("position_tolerance_m", low=0, low_open=True)),
-                              heading_tolerance_rad=float(t.number("heading_tolerance_rad", low=0, low_open=True)))
-    elif kind == "ball":
-        target = TargetConfig(kind, radius=float(t.number("radius", low=0)))
-    else:
-        target = TargetConfig(kind)
-    t.check_unknown()
+    tt = r.table("target")
+    target = _target(tt, model)
+    tt.check_unknown()
 
     v = r.table("value")
     lower = v.vector("lower", n)
@@ -344,7 +365,18 @@ def load_vehicle_config(path, text: str | None = None) -> VehicleConfig:
         v_max=float(v.number("v_max", 1000.0, low=0, low_open=True)),
         dtype=v.string("dtype", "float64", choices=("float64", "float32")),
         max_memory_gb=float(v.number("max_memory_gb", 8.0, low=0, low_open=True)),
-        constraints=_constraints(v, n, target))
+        constraints=_constraints(v, n, target),
+        horizon_s=None)
+    hz = v.get("horizon_s", None)
+    if hz is not None:
+        hz = float(v.number("horizon_s", low=0, low_open=True))
+        if not _multiple(hz, horizon.delta_s):
+            raise v.error("horizon_s", hz, f"a multiple of horizon.delta_s ({horizon.delta_s} s)")
+        if not _multiple(horizon.delta_s, value.dt_s):
+            raise v.error("dt_s", value.dt_s, f"a divisor of horizon.delta_s ({horizon.delta_s} s) for a finite horizon")
+        value = ValueConfig(**{**value.__dict__, "horizon_s": hz})
+    if hz is None and target.kind == "none" and any(terminal):
+        raise k.error("terminal", list(terminal), "zeros unless value.horizon_s sets a finite horizon")
     v.check_unknown()
 
     cl = r.table("cloud", required=False)
@@ -353,6 +385,15 @@ def load_vehicle_config(path, text: str | None = None) -> VehicleConfig:
     cloud = CloudConfig(tuple(map(float, res)), tuple(ref),
                         float(cl.number("heading_scale_m", 1.0, low=0)))
     cl.check_unknown()
+
+    backward = None
+    if "backward" in data:
+        b = r.table("backward")
+        bt = _target(b, model, "pose" if model.invariance == "se2" else "ball")
+        if bt.kind == "none":
+            raise b.error("kind", "none", "'pose' or 'ball': the set C to reach")
+        backward = BackwardConfig(bt, float(b.number("horizon_s", low=0, low_open=True)))
+        b.check_unknown()
 
     rt = r.table("runtime", required=False)
     lo, hi = model.control_bounds()
@@ -365,7 +406,8 @@ def load_vehicle_config(path, text: str | None = None) -> VehicleConfig:
                             int(rt.number("chunk_size", 4096, integer=True, low=1)), tuple(map(float, fb)))
     rt.check_unknown()
     r.check_unknown()
-    return VehicleConfig(source, text, model, levels, horizon, cost, target, value, cloud, runtime)
+    return VehicleConfig(source, text, model, levels, horizon, cost, target, value, cloud, runtime,
+                         terminal, backward)
 
 
 @dataclass(frozen=True)

@@ -2,12 +2,12 @@
 
 import numpy as np
 import pytest
-import scipy.linalg
 
 from asmpc.config import TargetConfig
-from asmpc.models import DoubleIntegrator, QuadraticRunningCost, SingleIntegrator
+from asmpc.models import QuadraticRunningCost, SingleIntegrator
 from asmpc.numerics import GridSpec
 from asmpc.offline import ValueProblem, solve_value
+from asmpc.verification.accuracy import LQ_LEVELS, lq_double_integrator, riccati_double_integrator
 
 
 def test_min_time_of_speed_bounded_integrator_is_exact():
@@ -41,36 +41,6 @@ def test_min_time_2d_integrator_with_eight_directions():
     np.testing.assert_allclose(s.V.ravel(), np.maximum(a, b) / v, atol=1e-9)
 
 
-def riccati_double_integrator(h, q=(1.0, 1.0), r=1.0):
-    """P of the discrete-time LQ problem whose step is the exact double-integrator flow over h
-    with held acceleration and stage cost ∫_0^h (x'Qx + r a²) dt (integrated in closed form)."""
-    A = np.array([[1.0, h], [0.0, 1.0]])
-    B = np.array([[h * h / 2], [h]])
-    # x(t) = F(t) [x; a] with F(t) = [[1, t, t²/2], [0, 1, t]];  ∫ F'QF dt term by term
-    q1, q2 = q
-    M = np.array([
-        [q1 * h, q1 * h**2 / 2, q1 * h**3 / 6],
-        [q1 * h**2 / 2, q1 * h**3 / 3 + q2 * h, q1 * h**4 / 8 + q2 * h**2 / 2],
-        [q1 * h**3 / 6, q1 * h**4 / 8 + q2 * h**2 / 2, q1 * h**5 / 20 + q2 * h**3 / 3 + r * h],
-    ])
-    return scipy.linalg.solve_discrete_are(A, B, M[:2, :2], M[2:, 2:], s=M[:2, 2:])
-
-
-def lq_error(points, h):
-    g = GridSpec((-2.0, -2.0), (2.0, 2.0), (points, points), (False, False))
-    p = ValueProblem(DoubleIntegrator(max_accel_mps2=8.0), g, np.linspace(-8, 8, 81)[:, None],
-                     QuadraticRunningCost(0.0, (1.0, 1.0), (1.0,)), dt_s=h, substeps=4, target=None,
-                     v_max=1e6, max_iterations=3000, tolerance=1e-9)
-    s = solve_value(p)
-    assert s.converged
-    n = g.nodes()
-    exact = np.einsum("ij,jk,ik->i", n, riccati_double_integrator(h), n)
-    inner = np.all(np.abs(n) <= 1.0, axis=1)     # the bound on a is inactive there
-    err = np.abs(s.V.ravel() - exact)[inner]
-    big = exact[inner] >= 1.0
-    return err.max(), (err[big] / exact[inner][big]).max()
-
-
 def test_riccati_reference_matches_the_continuous_limit():
     """Sanity of the reference itself: as h -> 0, P -> the CARE solution [[√3, 1], [1, √3]]."""
     np.testing.assert_allclose(riccati_double_integrator(1e-3), [[3**0.5, 1.0], [1.0, 3**0.5]], atol=5e-3)
@@ -82,9 +52,7 @@ def test_lq_double_integrator_converges_to_riccati_under_refinement():
     must roughly halve the error: we require a ratio <= 0.6 per halving, and a relative
     error under 20% where V >= 1 at the middle resolution (measured figures in
     docs/accuracy.md)."""
-    e21, r21 = lq_error(21, 0.4)
-    e41, r41 = lq_error(41, 0.2)
-    e81, r81 = lq_error(81, 0.1)
+    (e21, r21, _), (e41, r41, _), (e81, r81, _) = (lq_double_integrator(n, h) for n, h in LQ_LEVELS)
     assert e41 <= 0.6 * e21 and e81 <= 0.6 * e41, (e21, e41, e81)
     assert r41 < 0.20 and r81 < r41, (r21, r41, r81)
 

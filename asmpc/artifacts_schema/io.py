@@ -11,7 +11,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from asmpc.artifacts_schema.layout import ATTRIBUTES, DATASETS, FORMAT, SCHEMA_VERSION
+from asmpc.artifacts_schema.layout import ATTRIBUTES, DATASETS, FORMAT, OPTIONAL_DATASETS, SCHEMA_VERSION
 
 
 class ArtifactError(Exception):
@@ -78,7 +78,7 @@ def write_artifact(path, datasets: dict, attrs: dict) -> str:
                 arr = np.asarray(arr)
                 ds = f.create_dataset(dpath, data=arr)   # contiguous, uncompressed
                 ds.attrs["sha256"] = dataset_digest(arr)
-                ds.attrs["units"] = DATASETS.get(dpath, ("", "", "", ""))[2]
+                ds.attrs["units"] = {**DATASETS, **OPTIONAL_DATASETS}.get(dpath, ("", "", "", ""))[2]
             f.attrs["format"] = FORMAT
             f.attrs["schema_version"] = SCHEMA_VERSION
             f.attrs["attributes_sha256"] = _attributes_digest(f)

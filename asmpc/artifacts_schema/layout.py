@@ -23,6 +23,14 @@ DATASETS = {
     "/runtime/fallback_point": ("float", "(n,)", "state units, body frame", "end state of the fallback sequence"),
 }
 
+#: datasets present only when the config asks for them
+OPTIONAL_DATASETS = {
+    "/value/V_T": ("float", "(J+1, *grid.shape)", "cost",
+                   "finite-horizon values V_{jΔ}, time to go /value@times_s; /value/V is V_{T-Δ}"),
+    "/backward/time_to_reach": ("float", "grid.shape", "s",
+                                "minimum time to reach the set /backward@target_json (inf: not from inside the grid)"),
+}
+
 #: group path -> required attributes (name: meaning)
 ATTRIBUTES = {
     "/": {

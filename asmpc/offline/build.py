@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 import platform
 import socket
 import time
@@ -16,7 +18,10 @@ import numpy as np
 import asmpc
 from asmpc.artifacts_schema import write_artifact
 from asmpc.offline.cloud import Cloud, build_cloud, hausdorff_distance, integrate_sequences
-from asmpc.offline.value import GridTooLarge, ValueSolution, problem_from_config, solve_value
+from asmpc.models import QuadraticRunningCost
+from asmpc.offline.horizon import solve_finite_horizon, terminal_quadratic
+from asmpc.offline.value import (GridTooLarge, ValueSolution, choose_method, estimate_bytes, problem_from_config,
+                                 solve_value)
 
 
 class BuildError(ValueError):
@@ -84,8 +89,26 @@ def build_tables(cfg, out, *, progress: bool = False, devices=None, log=None) ->
 
     problem = problem_from_config(cfg)
     bar = _Progress(progress, problem.max_iterations)
+    horizon_tables = None
+    backward = None
     try:
-        value = solve_value(problem, devices=devices, progress=bar)
+        if cfg.value.horizon_s is None:
+            value = solve_value(problem, devices=devices, progress=bar)
+        else:
+            fh = solve_finite_horizon(problem, terminal_quadratic(cfg.value.grid, cfg.terminal_weights),
+                                      cfg.value.horizon_s, h.delta_s)
+            horizon_tables = fh
+            sweeps = int(round(cfg.value.horizon_s / cfg.value.dt_s))
+            value = ValueSolution(V=fh.V[-2], iterations=sweeps, residual=0.0, converged=True,
+                                  seconds=fh.seconds, stencil_seconds=0.0, devices=1,
+                                  peak_bytes_estimate=estimate_bytes(problem), method=choose_method(problem))
+        if cfg.backward is not None:
+            bp = dataclasses.replace(problem, running_cost=QuadraticRunningCost(1.0, (0.0,) * len(cfg.model.state_names),
+                                                                                 (0.0,) * len(cfg.model.control_names)),
+                                     target=cfg.backward.target)
+            # solved to convergence and thresholded afterwards: capping the DP at the horizon
+            # would blend "unreachable" into the values at the frontier
+            backward = solve_value(bp, devices=devices)
     except GridTooLarge as e:
         raise BuildError(str(e)) from None
     except ValueError as e:
@@ -110,7 +133,13 @@ def build_tables(cfg, out, *, progress: bool = False, devices=None, log=None) ->
                                                     "control": list(cfg.cost.control)}),
                    "target_json": json.dumps(cfg.target.__dict__), "v_max": problem.v_max,
                    "iterations": value.iterations, "residual": value.residual, "converged": value.converged,
-                   "tolerance": problem.tolerance},
+                   "tolerance": problem.tolerance, "method": value.method,
+                   "constraints_json": json.dumps(None if problem.constraints is None else
+                                                  {"obstacles": [list(o) for o in problem.constraints.obstacles],
+                                                   "lower": problem.constraints.lower,
+                                                   "upper": problem.constraints.upper}),
+                   "horizon_s": -1.0 if cfg.value.horizon_s is None else cfg.value.horizon_s,
+                   "terminal_weights": np.asarray(cfg.terminal_weights, float)},
         "/cloud": {"delta_s": h.delta_s, "segments": h.segments, "integration_step_s": h.segment_s / h.substeps_per_segment,
                    "merge_resolution": np.asarray(cfg.cloud.merge_resolution), "n_sequences": cloud.n_sequences,
                    "epsilon": eps, "hausdorff_bound": bound, "hausdorff_estimate": d_h,
@@ -131,5 +160,16 @@ def build_tables(cfg, out, *, progress: bool = False, devices=None, log=None) ->
         "/cloud/cost": cloud.cost, "/cloud/paths": cloud.paths,
         "/runtime/fallback_controls": fb_seq[0], "/runtime/fallback_point": fb_paths[0, -1],
     }
+    if horizon_tables is not None:
+        attrs["/value"]["kind"] = "finite_horizon"
+        attrs["/value"]["times_s"] = horizon_tables.times_s
+        datasets["/value/V_T"] = horizon_tables.V
+    if backward is not None:
+        # converged times, +inf only where the set cannot be reached inside the grid; the
+        # query thresholds (thresholding here would blend "unreachable" into the frontier)
+        datasets["/backward/time_to_reach"] = np.where(backward.V >= problem.v_max, np.inf, backward.V)
+        attrs["/backward"] = {"target_json": json.dumps(cfg.backward.target.__dict__),
+                              "horizon_s": cfg.backward.horizon_s, "dt_s": problem.dt_s,
+                              "seconds": backward.seconds}
     sha = write_artifact(Path(out), datasets, attrs)
     return BuildResult(str(out), sha, seconds, cloud, value, t_cloud, eps, bound, d_h, len(ref.cost))

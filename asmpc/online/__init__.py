@@ -12,5 +12,6 @@ from asmpc.artifacts_schema.io import ArtifactError
 from asmpc.online.tables import Tables, load_tables
 from asmpc.online.decision import Decision, Status
 from asmpc.online.controller import Controller
+from asmpc.online.reach import BackwardReach
 
-__all__ = ["ArtifactError", "Tables", "load_tables", "Decision", "Status", "Controller"]
+__all__ = ["ArtifactError", "Tables", "load_tables", "Decision", "Status", "Controller", "BackwardReach"]

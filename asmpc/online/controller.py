@@ -92,15 +92,28 @@ class Controller:
     def _in_table(self, e):
         return all(lo <= e[i] <= hi for i, (lo, hi) in zip(self._bound_axes, self._bounds))
 
-    def value(self, state, target) -> float:
-        """Interpolated V at ``state`` for ``target`` (NaN if invalid or outside the table)."""
+    def value(self, state, target, time_to_go_s: float | None = None) -> float:
+        """Interpolated V at ``state`` for ``target`` (NaN if invalid or outside the table).
+
+        For finite-horizon tables ``time_to_go_s`` picks V_T at that time to go (a multiple
+        of Δ; default: the full horizon T); otherwise it must be None.
+        """
         s, t = self._pose(state), self._pose(target)
         if s is None or t is None:
             return math.nan
         e = self.relative_pose(s, t)
         if not self._in_table(e):
             return math.nan
-        return float(self._interp(self._Vp, np.array(e, dtype=float).reshape(3, 1))[0])
+        table = self._Vp
+        tb = self.tables
+        if tb.V_T is not None:
+            j = len(tb.times_s) - 1 if time_to_go_s is None else int(np.argmin(np.abs(tb.times_s - time_to_go_s)))
+            if time_to_go_s is not None and abs(tb.times_s[j] - time_to_go_s) > 1e-9:
+                return math.nan
+            table = self._interp.pad(tb.V_T[j])
+        elif time_to_go_s is not None:
+            return math.nan
+        return float(self._interp(table, np.array(e, dtype=float).reshape(3, 1))[0])
 
     # ------------------------------------------------------------------ the step
     def step(self, state, target, obstacles=()) -> Decision:

@@ -39,6 +39,10 @@ class Tables:
     budget_us: float = 2000.0
     chunk_size: int = 4096
     attrs: dict = field(default_factory=dict, repr=False)
+    V_T: np.ndarray | None = field(default=None, repr=False)     # (J+1, *grid.shape) finite horizon
+    times_s: np.ndarray | None = None                            # time to go of each V_T table [s]
+    time_to_reach: np.ndarray | None = field(default=None, repr=False)   # backward set table [s]
+    backward: dict | None = None                                 # its set, horizon
 
     @property
     def segment_s(self) -> float:
@@ -91,4 +95,8 @@ def load_tables(path) -> Tables:
                   cloud_controls=ctl, cloud_cost=cost, cloud_paths=paths,
                   fallback_controls=np.asarray(d["/runtime/fallback_controls"], float),
                   fallback_point=np.asarray(d["/runtime/fallback_point"], float),
-                  budget_us=float(rt["budget_us"]), chunk_size=int(rt["chunk_size"]), attrs=a)
+                  budget_us=float(rt["budget_us"]), chunk_size=int(rt["chunk_size"]), attrs=a,
+                  V_T=d.get("/value/V_T"), times_s=np.asarray(val["times_s"]) if "times_s" in val else None,
+                  time_to_reach=d.get("/backward/time_to_reach"),
+                  backward=({"target": json.loads(a["/backward"]["target_json"]),
+                             "horizon_s": float(a["/backward"]["horizon_s"])} if "/backward" in a else None))

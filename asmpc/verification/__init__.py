@@ -1,0 +1,1 @@
+"""Independent reference solutions the compiler is checked against (offline only)."""

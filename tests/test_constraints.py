@@ -1,0 +1,77 @@
+"""Known obstacles and state bounds compiled into the DP."""
+
+import json
+
+import numpy as np
+import pytest
+
+from asmpc.config import ConfigError, load_vehicle_config
+from asmpc.models.constraints import Constraints
+from asmpc.offline import build_tables, problem_from_config, solve_value
+from asmpc.offline.value import GridTooLarge
+from asmpc.online import load_tables
+from tests.conftest import edit_toml
+
+OBSTACLE = "\n[[value.obstacles]]\ncenter = [3.0, 0.0]\nradius = 1.0\n"
+
+
+def _with(text, extra):
+    # [[value.obstacles]] must follow the [value] table's keys
+    return text.replace("\n[cloud]", extra + "\n[cloud]")
+
+
+def test_obstacle_cells_are_infeasible_and_the_value_goes_around(small_config_text):
+    free = load_vehicle_config("a.toml", text=small_config_text)
+    walled = load_vehicle_config("b.toml", text=_with(small_config_text, OBSTACLE))
+    assert walled.value.constraints == Constraints(((3.0, 0.0, 1.0),))
+    Vf = solve_value(problem_from_config(free)).V
+    s = solve_value(problem_from_config(walled))
+    nodes = free.value.grid.nodes()
+    inside = np.hypot(nodes[:, 0] - 3.0, nodes[:, 1]) <= 1.0
+    assert np.all(s.V.ravel()[inside] == walled.value.v_max)
+    # removing options can only raise the value (the Bellman operator is monotone) ...
+    assert np.all(s.V >= Vf - 1e-9)
+    # ... and right behind the obstacle (x > 4, y = 0, facing the target) it must go around
+    behind = (np.abs(nodes[:, 0] - 5.6) < 0.5) & (np.abs(nodes[:, 1]) < 0.1) & (np.abs(np.abs(nodes[:, 2]) - np.pi) < 0.3)
+    assert behind.any() and np.all(s.V.ravel()[behind] > Vf.ravel()[behind] + 0.3)
+
+
+def test_shift_and_general_paths_agree_with_obstacles_and_bounds(small_config_text):
+    text = _with(small_config_text, OBSTACLE).replace("tolerance = 1e-5", "tolerance = 1e-5\nstate_lower = [-9.0, -5.0, -4.0]\nstate_upper = [9.0, 5.0, 4.0]")
+    p = problem_from_config(load_vehicle_config("c.toml", text=text))
+    a, b = solve_value(p, method="general"), solve_value(p, method="shift")
+    assert b.method == "shift" and a.method == "general"
+    np.testing.assert_allclose(a.V, b.V, atol=1e-9)
+    nodes = p.grid.nodes()
+    out = np.abs(nodes[:, 1]) > 5.0
+    assert out.any() and np.all(a.V.ravel()[out] == p.v_max)
+
+
+def test_artifact_records_the_compiled_obstacles(small_config_text, tmp_path):
+    cfg = load_vehicle_config("d.toml", text=_with(small_config_text, OBSTACLE))
+    build_tables(cfg, tmp_path / "t.h5")
+    t = load_tables(tmp_path / "t.h5")
+    assert json.loads(t.attrs["/value"]["constraints_json"])["obstacles"] == [[3.0, 0.0, 1.0]]
+
+
+def test_obstacle_covering_the_target_is_refused(small_config_text):
+    bad = "\n[[value.obstacles]]\ncenter = [0.3, 0.0]\nradius = 0.5\n"
+    with pytest.raises(ConfigError, match=r"value\.obstacles\[0\] = .*: expected an obstacle clear of the target set \(it covers the target"):
+        load_vehicle_config("e.toml", text=_with(small_config_text, bad))
+
+
+def test_grid_too_large_is_refused_before_allocation(small_config_text):
+    text = edit_toml(small_config_text, points="[2001, 2001, 512]")
+    cfg = load_vehicle_config("f.toml", text=text)
+    with pytest.raises(GridTooLarge, match=r"needs about [0-9.]+ GiB, more than the [0-9.]+ GiB allowed"):
+        solve_value(problem_from_config(cfg))
+
+
+def test_cli_refuses_a_too_large_grid_with_exit_2(small_config_text, tmp_path):
+    import subprocess
+    import sys
+    p = tmp_path / "big.toml"
+    p.write_text(edit_toml(small_config_text, points="[2001, 2001, 512]"))
+    r = subprocess.run([sys.executable, "-m", "asmpc.cli", "build", str(p), "-o", str(tmp_path / "x.h5"), "--quiet"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "GiB" in r.stderr and not (tmp_path / "x.h5").exists()
