@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 TABLES := build/unicycle.h5
 
-.PHONY: install demo test test-all bench clean
+.PHONY: install demo test test-all bench accuracy clean
 
 install: $(STAMP)
 
@@ -36,3 +36,6 @@ bench: $(TABLES)
 
 clean:
 	rm -rf build .pytest_cache
+
+accuracy: $(STAMP)
+	$(BIN)/python benchmarks/accuracy_report.py docs/accuracy.md
