@@ -75,3 +75,27 @@ def test_cli_refuses_a_too_large_grid_with_exit_2(small_config_text, tmp_path):
     r = subprocess.run([sys.executable, "-m", "asmpc.cli", "build", str(p), "-o", str(tmp_path / "x.h5"), "--quiet"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "GiB" in r.stderr and not (tmp_path / "x.h5").exists()
+
+
+def test_runtime_masks_paths_through_compiled_obstacles_and_the_mission_avoids_them(small_config_text, tmp_path):
+    """Compiled obstacles move with the target: flying at the target from behind an obstacle
+    the loop goes around it, with no collision."""
+    from asmpc.config import load_scenario_config
+    from asmpc.online import Controller
+    from asmpc.sim import run_mission
+    from tests.conftest import EXAMPLES
+    cfg = load_vehicle_config("d.toml", text=_with(small_config_text, OBSTACLE))
+    build_tables(cfg, tmp_path / "t.h5")
+    ctl = Controller(load_tables(tmp_path / "t.h5"))
+    target = (2.0, 1.0, np.pi / 2)                  # the obstacle sits 3 m ahead of the target pose
+    (ox, oy, r), = ctl.compiled_obstacles_world(target)
+    assert (ox, oy, r) == pytest.approx((2.0, 4.0, 1.0))
+    text = (EXAMPLES / "thesis_5_6_2.toml").read_text().replace("start = [0.0, 0.0, 0.0]", "start = [2.0, 6.5, -1.5707963]")
+    text = text.replace("target = [10.0, 6.0, 3.141592653589793]", "target = [2.0, 1.0, 1.5707963267948966]")
+    text = text.replace("position_tolerance_m = 0.25", "position_tolerance_m = 0.5").replace(
+        "heading_tolerance_rad = 0.2", "heading_tolerance_rad = 0.5")
+    p = tmp_path / "m.toml"
+    p.write_text(text)
+    res = run_mission(ctl, cfg.model, cfg.cost, load_scenario_config(p))
+    assert res.collisions == 0 and res.min_clearance_m > 0
+    assert res.reached

@@ -79,9 +79,18 @@ class Controller:
             a = np.asarray(v, dtype=float)
         except (TypeError, ValueError):
             return None
-        if a.shape != (3,) or not np.all(np.isfinite(a)):
+        if a.shape != (3,):
+            return None
+        x, y, t = a.tolist()
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(t)):
             return None
         return a
+
+    def compiled_obstacles_world(self, target):
+        """The obstacles compiled into V (target frame), placed in the world for ``target``."""
+        ct, st = math.cos(target[2]), math.sin(target[2])
+        return [(target[0] + ct * cx - st * cy, target[1] + st * cx + ct * cy, r)
+                for cx, cy, r in self.tables.compiled_obstacles]
 
     def relative_pose(self, state, target):
         """State relative to the target pose (target frame): (ex, ey, eθ)."""
@@ -144,6 +153,10 @@ class Controller:
             if obs is None or not np.all(np.isfinite(obs)) or np.any(obs[:, 2] < 0):
                 return self._fallback(Status.INVALID_OBSTACLES, t0, s,
                                       "obstacles must be finite (x, y, radius >= 0) triples")
+        if self.tables.compiled_obstacles:
+            # compiled obstacles move with the target; paths through them are masked too
+            world = np.asarray(self.compiled_obstacles_world(t), float).reshape(-1, 3)
+            obs = world if obs is None else np.vstack([obs, world])
         ex, ey, eth = self.relative_pose(s, t)
         if not self._in_table((ex, ey, eth)):
             return self._fallback(Status.OUT_OF_TABLE, t0, s,

@@ -43,10 +43,16 @@ class Tables:
     times_s: np.ndarray | None = None                            # time to go of each V_T table [s]
     time_to_reach: np.ndarray | None = field(default=None, repr=False)   # backward set table [s]
     backward: dict | None = None                                 # its set, horizon
+    compiled_obstacles: tuple = ()        # circles (x, y, r) in the target frame, compiled into V
 
     @property
     def segment_s(self) -> float:
         return self.delta_s / self.segments
+
+
+def _compiled_obstacles(value_attrs) -> tuple:
+    raw = json.loads(value_attrs.get("constraints_json", "null") or "null")
+    return tuple(tuple(float(v) for v in o) for o in (raw or {}).get("obstacles", []))
 
 
 def load_tables(path) -> Tables:
@@ -98,5 +104,6 @@ def load_tables(path) -> Tables:
                   budget_us=float(rt["budget_us"]), chunk_size=int(rt["chunk_size"]), attrs=a,
                   V_T=d.get("/value/V_T"), times_s=np.asarray(val["times_s"]) if "times_s" in val else None,
                   time_to_reach=d.get("/backward/time_to_reach"),
+                  compiled_obstacles=_compiled_obstacles(val),
                   backward=({"target": json.loads(a["/backward"]["target_json"]),
                              "horizon_s": float(a["/backward"]["horizon_s"])} if "/backward" in a else None))

@@ -28,6 +28,10 @@ def plot_mission(path, result, tables, scenario, title: str = "") -> None:
     ax.plot(log["x"], log["y"], color="tab:blue", lw=1.5, label="trajectory", zorder=2)
     for o in scenario.obstacles:
         ax.add_patch(plt.Circle((o.x, o.y), o.radius, color="tab:red", alpha=0.35))
+    ct, st = math.cos(scenario.target[2]), math.sin(scenario.target[2])
+    for cx, cy, r in tables.compiled_obstacles:     # compiled into V, in the target frame
+        ax.add_patch(plt.Circle((scenario.target[0] + ct * cx - st * cy, scenario.target[1] + st * cx + ct * cy), r,
+                                color="tab:purple", alpha=0.35))
     tx, ty, th = scenario.target
     ax.add_patch(plt.Circle((tx, ty), scenario.position_tolerance_m, fill=False, color="tab:orange"))
     ax.annotate("", xy=(tx + 0.8 * math.cos(th), ty + 0.8 * math.sin(th)), xytext=(tx, ty),

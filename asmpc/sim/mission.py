@@ -63,6 +63,8 @@ def run_mission(controller, model, running_cost, scenario) -> MissionResult:
     n = len(x)
     dt = scenario.sim_dt_s
     obstacles = [(o.x, o.y, o.radius) for o in scenario.obstacles]
+    compiled = getattr(controller, "compiled_obstacles_world", lambda _t: [])(target)
+    all_obstacles = obstacles + list(compiled)      # for collisions and clearance
     rng = np.random.default_rng(scenario.noise.seed if scenario.noise else 0)
     p_std = np.asarray(scenario.noise.process_std) if scenario.noise else np.zeros(n)
     s_std = np.asarray(scenario.noise.sensor_std) if scenario.noise else np.zeros(n)
@@ -100,9 +102,9 @@ def run_mission(controller, model, running_cost, scenario) -> MissionResult:
                 for i, name in enumerate(model.control_names):
                     rows[name].append(u[i])
                 rows["step"].append(steps)
-                for ox, oy, r in obstacles:
+                for ox, oy, r in all_obstacles:
                     clearance = min(clearance, math.hypot(x[0] - ox, x[1] - oy) - r)
-                now_inside = any(math.hypot(x[0] - ox, x[1] - oy) < r for ox, oy, r in obstacles)
+                now_inside = any(math.hypot(x[0] - ox, x[1] - oy) < r for ox, oy, r in all_obstacles)
                 collisions += int(now_inside and not inside)
                 inside = now_inside
                 pe, he = _errors(x, target)
