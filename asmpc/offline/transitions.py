@@ -194,7 +194,6 @@ def shift_transitions(p, dtype, n_devices: int = 1) -> ShiftTransitions:
     gcoord = np.empty_like(x1)
     for a in range(n):
         gcoord[..., a] = x1[..., a] / spacing[a] if a in inv else (x1[..., a] - lower[a]) / spacing[a]
-    interp = SimplexInterpolator(g, np)
     shape = np.asarray(g.shape, float)
     per = np.asarray(g.periodic)
     base = np.empty_like(gcoord)

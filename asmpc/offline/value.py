@@ -6,9 +6,10 @@ the dynamics for one DP step h (RK4 substeps) to φ_h(x, u), and set
     V_{k+1}(x) = min_u [ c_h(x, u) + V_k(φ_h(x, u)) ],   c_h = ∫_0^h ℓ dt,
 
 with V_k(φ) by Kuhn simplex interpolation. Because φ_h and c_h do not change between
-sweeps, the simplex stencils (vertex indices, weights) and stage costs are computed once;
-each sweep is then one gather, a weighted sum and a min — jitted, with the cell axis
-sharded across the JAX devices when more than one is used.
+sweeps, the simplex stencils and stage costs are computed once (asmpc.offline.transitions:
+"shift" slabs for translation-invariant models, per-cell "general" gathers otherwise);
+each sweep is then a weighted sum and a min — jitted, sharded across the JAX devices when
+more than one is used.
 
 Problem kinds:
 - "first_exit" (target set given): V = 0 on the target set (pinned), V_0 = v_max
@@ -25,7 +26,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import partial
 
 import jax

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 
 
 def plot_mission(path, result, tables, scenario, title: str = "") -> None:
