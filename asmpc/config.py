@@ -202,6 +202,7 @@ class RuntimeConfig:
     budget_us: float
     chunk_size: int
     fallback_control: tuple[float, ...]
+    obstacle_margin_m: float = 0.5      # clearance kept from obstacles known on line [m]
 
 
 @dataclass(frozen=True)
@@ -403,7 +404,8 @@ def load_vehicle_config(path, text: str | None = None) -> VehicleConfig:
         if not lo[i] - 1e-12 <= fb[i] <= hi[i] + 1e-12:
             raise rt.error("fallback_control", fb, f"controls inside the bounds {lo.tolist()} .. {hi.tolist()}")
     runtime = RuntimeConfig(float(rt.number("budget_us", 2000.0, low=0, low_open=True)),
-                            int(rt.number("chunk_size", 4096, integer=True, low=1)), tuple(map(float, fb)))
+                            int(rt.number("chunk_size", 4096, integer=True, low=1)), tuple(map(float, fb)),
+                            float(rt.number("obstacle_margin_m", 0.5, low=0)))
     rt.check_unknown()
     r.check_unknown()
     return VehicleConfig(source, text, model, levels, horizon, cost, target, value, cloud, runtime,

@@ -44,3 +44,10 @@ def test_noisy_mission_is_reproducible_with_a_seed(small_build, small_config, tm
     b = run_mission(ctl, small_config.model, small_config.cost, sc)
     np.testing.assert_array_equal(a.log["x"], b.log["x"])
     assert a.steps > 0
+
+
+def test_mission_with_online_obstacles_reaches_without_collision(default_build, default_config):
+    sc = load_scenario_config(EXAMPLES / "obstacles.toml")
+    res = run_mission(Controller(load_tables(default_build.path)), default_config.model, default_config.cost, sc)
+    assert res.reached and res.collisions == 0 and res.min_clearance_m > 0
+    assert set(res.statuses) == {"ok"}

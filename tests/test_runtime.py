@@ -58,7 +58,8 @@ def test_decision_is_invariant_under_a_rigid_motion_of_state_and_target(ctl):
     assert d1.index == d0.index and d1.value == pytest.approx(d0.value, abs=1e-9)
 
 
-def test_obstacles_mask_points_whose_path_enters_them(ctl, small_tables):
+def test_obstacles_mask_points_whose_path_enters_them(small_tables):
+    ctl = Controller(small_tables, obstacle_margin_m=0.0)
     s = (0.0, 0.0, 0.0)
     free = ctl.step(s, TARGET)
     ox, oy = free.predicted_state[:2]
@@ -101,8 +102,35 @@ def test_state_outside_the_table_gets_a_fallback_with_a_prediction(ctl, small_ta
     np.testing.assert_allclose(d.predicted_state, [500.0 + fp[0], fp[1], fp[2]], atol=1e-12)
 
 
-def test_cloud_fully_blocked_gets_a_fallback(ctl, small_tables):
-    _assert_fallback(ctl.step((0, 0, 0), TARGET, [(0.0, 0.0, 50.0)]), Status.ALL_BLOCKED, small_tables)
+def test_paths_keep_the_clearance_margin_and_it_is_relaxed_only_when_needed(small_tables):
+    ctl = Controller(small_tables, obstacle_margin_m=0.5)
+    s = (0.0, 0.0, 0.0)
+    ox, oy = ctl.step(s, TARGET).predicted_state[:2]
+    d = ctl.step(s, TARGET, [(ox, oy, 0.3)])
+    p = small_tables.cloud_paths[d.index]
+    assert d.status is Status.OK and np.hypot(p[:, 0] - ox, p[:, 1] - oy).min() > 0.3 + 0.5
+    # the vehicle starts inside the margin zone of an obstacle just behind it: not blocked
+    d = ctl.step(s, TARGET, [(-0.5, 0.0, 0.2)])
+    assert d.status is Status.OK and "relaxed" not in d.message
+    # facing an obstacle 3 m ahead with a 5 m margin: every path (speed >= α) approaches it,
+    # none touches it, so the margin is relaxed and the radius alone is kept
+    wide = Controller(small_tables, obstacle_margin_m=5.0)
+    d = wide.step(s, TARGET, [(3.0, 0.0, 0.5)])
+    assert d.status is Status.OK and "relaxed" in d.message
+    p = small_tables.cloud_paths[d.index]
+    assert np.hypot(p[:, 0] - 3.0, p[:, 1]).min() > 0.5
+
+
+def test_cloud_fully_blocked_flies_the_clearest_path(ctl, small_tables):
+    obs = [(0.0, 0.0, 50.0)]
+    d = ctl.step((0, 0, 0), TARGET, obs)
+    assert d.status is Status.ALL_BLOCKED and d.is_fallback and d.value == math.inf and d.index >= 0
+    # inside a huge obstacle: the path whose closest approach (after the start) is farthest
+    # from the centre, ties broken by the farthest end point
+    dist = np.hypot(small_tables.cloud_paths[:, 1:, 0], small_tables.cloud_paths[:, 1:, 1])
+    best = np.lexsort((-dist[:, -1], -dist.min(axis=1)))[0]
+    assert dist[d.index].min() == pytest.approx(dist[best].min()) and dist[d.index, -1] == pytest.approx(dist[best, -1])
+    np.testing.assert_array_equal(d.controls, small_tables.cloud_controls[d.index])
 
 
 def test_budget_exhausted_returns_best_so_far(small_tables):

@@ -33,13 +33,18 @@ def _wrap(a):
 class Controller:
     """Set up once per artifact (OSQP-style), then call :meth:`step` every Δ.
 
-    ``budget_us`` / ``chunk_size`` override the artifact's values. The cloud is evaluated in
-    chunks of ``chunk_size`` points (cheapest paths first); when the budget is spent after a
-    chunk, the best point so far is returned with status BUDGET_EXCEEDED.
+    ``budget_us`` / ``chunk_size`` / ``obstacle_margin_m`` override the artifact's values. The
+    cloud is evaluated in chunks of ``chunk_size`` points (cheapest paths first); when the
+    budget is spent after a chunk, the best point so far is returned with status
+    BUDGET_EXCEEDED. A path is masked when it comes within radius + ``obstacle_margin_m``
+    of an obstacle (the margin leaves room to turn away at the next step; it is dropped,
+    with a message, only when no path keeps it).
     """
 
-    def __init__(self, tables: Tables, budget_us: float | None = None, chunk_size: int | None = None):
+    def __init__(self, tables: Tables, budget_us: float | None = None, chunk_size: int | None = None,
+                 obstacle_margin_m: float | None = None):
         self.tables = tables
+        self.obstacle_margin_m = float(tables.obstacle_margin_m if obstacle_margin_m is None else obstacle_margin_m)
         self.budget_us = float(tables.budget_us if budget_us is None else budget_us)
         self.chunk_size = int(tables.chunk_size if chunk_size is None else chunk_size)
         self._interp = SimplexInterpolator(tables.grid, np)
@@ -91,6 +96,47 @@ class Controller:
         ct, st = math.cos(target[2]), math.sin(target[2])
         return [(target[0] + ct * cx - st * cy, target[1] + st * cx + ct * cy, r)
                 for cx, cy, r in self.tables.compiled_obstacles]
+
+    def _mask(self, s, obs, margin):
+        """Points whose path comes within radius + margin of an obstacle (or, for a vehicle
+        already inside the margin, closer than it is now), and every point's
+        (smallest clearance along the path, clearance of its end) [m], +inf when no obstacle
+        is in reach. The start sample is left out: where the vehicle already is is no choice."""
+        cb, sb = math.cos(s[2]), math.sin(s[2])
+        blocked = np.zeros(self._n, dtype=bool)
+        clearance = np.full(self._n, math.inf)
+        end = np.full(self._n, math.inf)
+        for ox, oy, r in obs:
+            bx = cb * (ox - s[0]) + sb * (oy - s[1])
+            by = -sb * (ox - s[0]) + cb * (oy - s[1])
+            rr = r + margin
+            if math.hypot(bx, by) > rr + self._reach:
+                continue                      # out of reach of every path
+            # broad phase: only paths whose bounding box meets the inflated circle's box
+            near = np.flatnonzero((self._bb[0] <= bx + rr) & (self._bb[2] >= bx - rr) &
+                                  (self._bb[1] <= by + rr) & (self._bb[3] >= by - rr))
+            if len(near):
+                d2 = (self._px[near, 1:] - bx) ** 2 + (self._py[near, 1:] - by) ** 2
+                d = np.sqrt(d2.min(axis=1)) - r
+                clearance[near] = np.minimum(clearance[near], d)
+                end[near] = np.minimum(end[near], np.sqrt(d2[:, -1]) - r)
+                # keep the margin; already inside it, at least do not come any closer
+                now = math.hypot(bx, by) - r
+                blocked[near] |= (d <= 0.0) | (d < min(margin, now))
+        return blocked, (clearance, end)
+
+    def _least_bad(self, t0, s, clearance):
+        """Every path enters an obstacle: fly the one that stays clearest, ties broken by the
+        clearance of its end point (documented fallback)."""
+        along, end = clearance
+        i = int(np.lexsort((-end, -along))[0])
+        clearance = along
+        cb, sb = math.cos(s[2]), math.sin(s[2])
+        dx, dy = self._dx[i], self._dy[i]
+        pred = np.array([s[0] + cb * dx - sb * dy, s[1] + sb * dx + cb * dy, _wrap(s[2] + self._dth[i])])
+        return Decision(self.tables.cloud_controls[i], self.tables.segment_s, pred, math.inf, i, Status.ALL_BLOCKED,
+                        (time.perf_counter_ns() - t0) / 1e3, self._n,
+                        f"every cloud path enters an obstacle; flying the clearest ({clearance[i]:.2f} m)")
 
     def relative_pose(self, state, target):
         """State relative to the target pose (target frame): (ex, ey, eθ)."""
@@ -175,21 +221,14 @@ class Controller:
         gy += (ey - self._lo[1]) * ky
         np.multiply(self._dth, kt, out=gt)
         gt += (eth - self._lo[2]) * kt
-        blocked = None
+        blocked, relaxed = None, False
         if obs is not None:
-            cb, sb = math.cos(s[2]), math.sin(s[2])
-            blocked = np.zeros(self._n, dtype=bool)
-            for ox, oy, r in obs:
-                bx = cb * (ox - s[0]) + sb * (oy - s[1])
-                by = -sb * (ox - s[0]) + cb * (oy - s[1])
-                if math.hypot(bx, by) > r + self._reach:
-                    continue                      # out of reach of every path
-                # broad phase: only paths whose bounding box meets the circle's box
-                near = np.flatnonzero((self._bb[0] <= bx + r) & (self._bb[2] >= bx - r) &
-                                      (self._bb[1] <= by + r) & (self._bb[3] >= by - r))
-                if len(near):
-                    d2 = (self._px[near] - bx) ** 2 + (self._py[near] - by) ** 2
-                    blocked[near] |= (d2 <= r * r).any(axis=1)
+            blocked, clearance = self._mask(s, obs, self.obstacle_margin_m)
+            if blocked.all() and self.obstacle_margin_m > 0:
+                blocked, clearance = self._mask(s, obs, 0.0)     # keep the radius, drop the margin
+                relaxed = True
+            if blocked.all():
+                return self._least_bad(t0, s, clearance)
         budget_ns = self.budget_us * 1e3
         best_j, best_i, evaluated, status = math.inf, -1, 0, Status.OK
         for lo in range(0, self._n, self.chunk_size):
@@ -206,13 +245,15 @@ class Controller:
                 status = Status.BUDGET_EXCEEDED
                 break
         if best_i < 0 or not math.isfinite(best_j):
-            return self._fallback(Status.ALL_BLOCKED, t0, s, "every cloud path enters an obstacle")
+            return self._fallback(Status.UNREACHABLE, t0, s, "no cloud point has a finite value")
         if best_j - self._cost[best_i] >= self._v_max:
             return self._fallback(Status.UNREACHABLE, t0, s, "no cloud point can reach the target (V = v_max)")
         cb, sb = math.cos(s[2]), math.sin(s[2])
         dx, dy = self._dx[best_i], self._dy[best_i]
         pred = np.array([s[0] + cb * dx - sb * dy, s[1] + sb * dx + cb * dy, _wrap(s[2] + self._dth[best_i])])
         elapsed = (time.perf_counter_ns() - t0) / 1e3
+        msg = "" if status is Status.OK else f"budget {self.budget_us:.0f} us spent after {evaluated} points"
+        if relaxed:
+            msg = (msg + "; " if msg else "") + f"clearance margin {self.obstacle_margin_m} m relaxed: no path kept it"
         return Decision(self.tables.cloud_controls[best_i], self.tables.segment_s, pred, best_j, best_i,
-                        status, elapsed, evaluated,
-                        "" if status is Status.OK else f"budget {self.budget_us:.0f} us spent after {evaluated} points")
+                        status, elapsed, evaluated, msg)

@@ -16,7 +16,7 @@ class Status(str, enum.Enum):
     INVALID_TARGET = "invalid_target"      # target has the wrong shape or is NaN / infinite
     INVALID_OBSTACLES = "invalid_obstacles"  # obstacles not a list of finite (x, y, r >= 0)
     OUT_OF_TABLE = "out_of_table"          # state relative to target is outside the value grid
-    ALL_BLOCKED = "all_blocked"            # every cloud path enters an obstacle
+    ALL_BLOCKED = "all_blocked"            # every cloud path enters an obstacle: the clearest is flown
     UNREACHABLE = "unreachable"            # every remaining point has V = v_max
     INTERNAL_ERROR = "internal_error"      # unexpected exception, caught (message says which)
 
@@ -32,7 +32,9 @@ class Decision:
 
     Fallback (documented behaviour): the artifact's fallback sequence (config
     ``runtime.fallback_control`` held for Δ; the unicycle default is straight ahead at the
-    minimum speed) with the status saying why.
+    minimum speed) with the status saying why. Except ALL_BLOCKED: there the cloud path with
+    the largest clearance to the obstacles is flown (``index`` >= 0, ``value`` inf), since
+    "straight ahead" would drive into what blocked every path.
     """
     controls: np.ndarray
     segment_s: float

@@ -44,6 +44,7 @@ class Tables:
     time_to_reach: np.ndarray | None = field(default=None, repr=False)   # backward set table [s]
     backward: dict | None = None                                 # its set, horizon
     compiled_obstacles: tuple = ()        # circles (x, y, r) in the target frame, compiled into V
+    obstacle_margin_m: float = 0.0        # clearance kept from on-line obstacles [m]
 
     @property
     def segment_s(self) -> float:
@@ -105,5 +106,6 @@ def load_tables(path) -> Tables:
                   V_T=d.get("/value/V_T"), times_s=np.asarray(val["times_s"]) if "times_s" in val else None,
                   time_to_reach=d.get("/backward/time_to_reach"),
                   compiled_obstacles=_compiled_obstacles(val),
+                  obstacle_margin_m=float(rt.get("obstacle_margin_m", 0.0)),
                   backward=({"target": json.loads(a["/backward"]["target_json"]),
                              "horizon_s": float(a["/backward"]["horizon_s"])} if "/backward" in a else None))
