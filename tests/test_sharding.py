@@ -42,3 +42,23 @@ def test_sharded_dp_equals_single_device(n, small_config_text):
     out = json.loads(r.stdout.strip().splitlines()[-1])
     assert out["devices"] == n and out["shift_devices"] == n
     assert out["shift"] <= 1e-10 and out["general"] <= 1e-10 and out["lq"] <= 1e-10, out
+
+
+@pytest.mark.slow
+def test_fine_build_on_two_forced_devices_equals_one(tmp_path):
+    """The issue's check: the fine grid built on 2 forced CPU devices gives the same /value/V
+    (relative difference <= 1e-5) as the single-device build. `pytest -m slow`."""
+    import h5py
+    import numpy as np
+    from tests.conftest import EXAMPLES
+    outs = {}
+    for n in (1, 2):
+        env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n}", JAX_PLATFORMS="cpu")
+        out = tmp_path / f"fine{n}.h5"
+        r = subprocess.run([sys.executable, "-m", "asmpc.cli", "build", str(EXAMPLES / "unicycle_fine.toml"), "-o",
+                            str(out), "--quiet", "--json"], capture_output=True, text=True, env=env)
+        assert r.returncode == 0, r.stderr[-2000:]
+        assert json.loads(r.stdout)["build"]["devices"] == n
+        with h5py.File(out) as f:
+            outs[n] = f["/value/V"][()]
+    assert np.abs(outs[1] - outs[2]).max() <= 1e-5 * np.abs(outs[1]).max()

@@ -31,8 +31,14 @@ def artifact_summary(tables) -> dict:
                   "epsilon": a["/cloud"]["epsilon"], "hausdorff_bound": a["/cloud"]["hausdorff_bound"],
                   "hausdorff_estimate": a["/cloud"]["hausdorff_estimate"],
                   "reference_points": a["/cloud"].get("reference_points")},
-        "runtime": {"budget_us": tables.budget_us, "chunk_size": tables.chunk_size},
+        "runtime": {"budget_us": tables.budget_us, "chunk_size": tables.chunk_size,
+                    "obstacle_margin_m": tables.obstacle_margin_m},
         "build": dict(a["/build"]),
+        "finite_horizon": (None if tables.V_T is None else
+                           {"times_s": [float(t) for t in tables.times_s], "tables": int(tables.V_T.shape[0])}),
+        "backward": tables.backward,
+        "compiled_obstacles": [list(o) for o in tables.compiled_obstacles],
+        "method": a["/value"].get("method"),
     }
 
 
@@ -43,17 +49,27 @@ def format_summary(s: dict) -> str:
         f"  sha256        {s['sha256']}",
         f"  model         {m['name']} {json.dumps(m['parameters'])}  invariance={m['invariance']}",
         f"  value V       {v['kind']} on grid {' x '.join(map(str, v['shape']))}, dt {v['dt_s']} s; "
-        f"{v['iterations']} sweeps, residual {v['residual']:.2e} ({'converged' if v['converged'] else 'NOT converged'})",
-        f"                V in [{v['v_min']:.3g}, {v['v_max_reachable']}] where reachable "
+        f"{v['iterations']} sweeps, residual {v['residual']:.2e} ({'converged' if v['converged'] else 'NOT converged'})"
+        f", {s['method'] or '?'} transitions",
+        f"                V in [{v['v_min']:.3g}, {v['v_max_reachable'] or float('nan'):.3g}] where reachable "
         f"({100 * v['reachable_fraction']:.1f}% of nodes); target {json.dumps(v['target'])}",
         f"  cloud         {c['points']} points (from {c['sequences']} sequences), Δ = {c['delta_s']} s in "
         f"{c['segments']} segments, {c['path_samples']} path samples each",
         f"                ε = {c['epsilon']:.3f}; Hausdorff estimate {c['hausdorff_estimate']:.3f} "
         f"(bound ε Δ e^(K Δ) = {c['hausdorff_bound']:.3f})",
-        f"  runtime       budget {s['runtime']['budget_us']:.0f} µs, chunk {s['runtime']['chunk_size']}",
+        f"  runtime       budget {s['runtime']['budget_us']:.0f} µs, chunk {s['runtime']['chunk_size']}, "
+        f"obstacle margin {s['runtime']['obstacle_margin_m']} m",
         f"  build         {b['seconds']:.1f} s (cloud {b['cloud_seconds']:.1f} s, value {b['value_seconds']:.1f} s) "
         f"on {b['devices']} {b['platform']} device(s), {b['dtype']}, jax {b['jax_version']}",
     ]
+    if s["finite_horizon"]:
+        lines.append(f"  V_T           {s['finite_horizon']['tables']} tables, time to go "
+                     f"{s['finite_horizon']['times_s']} s (the runtime steps on V_(T-Δ))")
+    if s["backward"]:
+        lines.append(f"  backward      time-to-reach of {json.dumps(s['backward']['target'])}, "
+                     f"queries up to {s['backward']['horizon_s']} s")
+    if s["compiled_obstacles"]:
+        lines.append(f"  obstacles     compiled into V (target frame): {s['compiled_obstacles']}")
     return "\n".join(lines)
 
 
