@@ -42,6 +42,8 @@ def _build(cfg, out, devices, quiet):
                             log=None if quiet else (lambda m: click.echo(m, err=True)))
     except BuildError as e:
         _fail(str(e))
+    except OSError as e:
+        _fail(f"cannot write {out}: {e.strerror or e}")
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
@@ -146,6 +148,21 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
     if not config_matches:
         click.echo(f"warning: {tables_path} was built from a different config than {config}", err=True)
     ctl = Controller(tables, budget_us=budget_us)
+    e0 = ctl.relative_pose(sc.start, sc.target)
+    g = tables.grid
+    outside = [f"{tables.state_names[i]} = {e0[i]:.2f} not in [{g.lower[i]}, {g.upper[i]}]"
+               for i in range(g.ndim) if not g.periodic[i] and not g.lower[i] <= e0[i] <= g.upper[i]]
+    if outside:
+        _fail(f"{scenario}: the start relative to the target is outside the tables' grid ({'; '.join(outside)}); "
+              f"widen value.lower/upper in {config} or move the start")
+    for path in (log_path, plot):
+        if path:
+            try:
+                Path(path).parent.mkdir(parents=True, exist_ok=True)
+                with open(path, "a"):
+                    pass
+            except OSError as e:
+                _fail(f"cannot write {path}: {e.strerror or e}")
     res = run_mission(ctl, cfg.model, cfg.cost, sc)
     import numpy as np
     us = res.step_us

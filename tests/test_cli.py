@@ -79,3 +79,17 @@ def test_bad_options_exit_2(small_build, small_cfg_file):
                "--budget-us", "-5").returncode == 2
     assert cli("run", small_cfg_file).returncode == 2                     # --scenario missing
     assert cli("build", small_cfg_file, "-o", "/tmp/x.h5", "--devices", "64").returncode == 2
+
+
+def test_unwritable_outputs_and_a_start_outside_the_table_exit_2(small_build, small_cfg_file, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    r = cli("build", small_cfg_file, "-o", blocker / "sub" / "t.h5", "--quiet")
+    assert r.returncode == 2 and "cannot write" in r.stderr
+    r = cli("run", small_cfg_file, "--scenario", EXAMPLES / "thesis_5_6_2.toml", "--tables", small_build.path,
+            "--log", blocker / "x.csv")
+    assert r.returncode == 2 and "cannot write" in r.stderr
+    far = tmp_path / "far.toml"
+    far.write_text((EXAMPLES / "thesis_5_6_2.toml").read_text().replace("start = [0.0, 0.0, 0.0]", "start = [-90.0, 0.0, 0.0]"))
+    r = cli("run", small_cfg_file, "--scenario", far, "--tables", small_build.path)
+    assert r.returncode == 2 and "outside the tables' grid" in r.stderr
