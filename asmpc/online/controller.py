@@ -21,13 +21,8 @@ import numpy as np
 
 from asmpc.numerics.simplex import SimplexInterpolator
 from asmpc.online.decision import Decision, Status
+from asmpc.online.frames import GridBounds, as_pose, relative_pose, wrap as _wrap
 from asmpc.online.tables import Tables
-
-_TWO_PI = 2.0 * math.pi
-
-
-def _wrap(a):
-    return (a + math.pi) % _TWO_PI - math.pi
 
 
 class Controller:
@@ -57,9 +52,7 @@ class Controller:
         self._n = len(self._cost)
         self._bb = np.stack([self._px.min(axis=1), self._py.min(axis=1), self._px.max(axis=1), self._py.max(axis=1)])
         self._reach = float(np.sqrt(self._px ** 2 + self._py ** 2).max())
-        g = tables.grid
-        self._bounds = [(g.lower[i], g.upper[i]) for i in range(g.ndim) if not g.periodic[i]]
-        self._bound_axes = [i for i in range(g.ndim) if not g.periodic[i]]
+        self._grid_bounds = GridBounds(tables.grid)
         self._v_max = tables.v_max
         self._nan3 = np.full(3, np.nan)
         self._buf = np.empty((3, self._n))   # cloud in the target frame (grid units), per step
@@ -78,18 +71,7 @@ class Controller:
         return Decision(self.tables.fallback_controls.copy(), self.tables.segment_s, pred, math.inf, -1,
                         status, (time.perf_counter_ns() - t0) / 1e3, 0, message)
 
-    @staticmethod
-    def _pose(v):
-        try:
-            a = np.asarray(v, dtype=float)
-        except (TypeError, ValueError):
-            return None
-        if a.shape != (3,):
-            return None
-        x, y, t = a.tolist()
-        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(t)):
-            return None
-        return a
+    _pose = staticmethod(as_pose)
 
     def compiled_obstacles_world(self, target):
         """The obstacles compiled into V (target frame), placed in the world for ``target``."""
@@ -138,14 +120,10 @@ class Controller:
                         (time.perf_counter_ns() - t0) / 1e3, self._n,
                         f"every cloud path enters an obstacle; flying the clearest ({clearance[i]:.2f} m)")
 
-    def relative_pose(self, state, target):
-        """State relative to the target pose (target frame): (ex, ey, eθ)."""
-        ct, st = math.cos(target[2]), math.sin(target[2])
-        ddx, ddy = state[0] - target[0], state[1] - target[1]
-        return ct * ddx + st * ddy, -st * ddx + ct * ddy, _wrap(state[2] - target[2])
+    relative_pose = staticmethod(relative_pose)
 
     def _in_table(self, e):
-        return all(lo <= e[i] <= hi for i, (lo, hi) in zip(self._bound_axes, self._bounds))
+        return self._grid_bounds.contains(e)
 
     def value(self, state, target, time_to_go_s: float | None = None) -> float:
         """Interpolated V at ``state`` for ``target`` (NaN if invalid or outside the table).

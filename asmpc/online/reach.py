@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from asmpc.numerics.simplex import SimplexInterpolator
+from asmpc.online.frames import GridBounds, as_pose, relative_pose
 from asmpc.online.tables import Tables
 
 
@@ -29,23 +30,16 @@ class BackwardReach:
         T = tables.time_to_reach
         self._never = float(np.nanmax(np.where(np.isfinite(T), T, 0.0))) * 2.0 + 1.0
         self._T = self._interp.pad(np.where(np.isfinite(T), T, self._never))
-        g = tables.grid
-        self._bounds = [(i, g.lower[i], g.upper[i]) for i in range(g.ndim) if not g.periodic[i]]
+        self._grid_bounds = GridBounds(tables.grid)
 
     def time_to_reach(self, state, set_pose) -> float:
         """Minimum time [s] to enter C at ``set_pose`` from ``state``; inf if C cannot be
         reached from inside the grid; NaN for invalid input or a state outside the table."""
-        try:
-            s = np.asarray(state, float)
-            c = np.asarray(set_pose, float)
-        except (TypeError, ValueError):
+        s, c = as_pose(state), as_pose(set_pose)
+        if s is None or c is None:
             return math.nan
-        if s.shape != (3,) or c.shape != (3,) or not (np.all(np.isfinite(s)) and np.all(np.isfinite(c))):
-            return math.nan
-        ct, st = math.cos(c[2]), math.sin(c[2])
-        dx, dy = s[0] - c[0], s[1] - c[1]
-        e = (ct * dx + st * dy, -st * dx + ct * dy, (s[2] - c[2] + math.pi) % (2 * math.pi) - math.pi)
-        if not all(lo <= e[i] <= hi for i, lo, hi in self._bounds):
+        e = relative_pose(s, c)
+        if not self._grid_bounds.contains(e):
             return math.nan
         t = float(self._interp(self._T, np.array(e).reshape(3, 1))[0])
         return math.inf if t >= self._never - 1e-9 else t
