@@ -38,6 +38,15 @@ def bench_asmpc(tables_path, repeats):
         d = ctl.step(s, target)
         outer.append(time.perf_counter() - t0)
         inner.append(d.elapsed_us * 1e-6)
+    # cold cache, as on board where other work runs between two steps 2 s apart: sweep a
+    # 64 MB buffer before each timed step
+    junk = np.ones(8 << 20)
+    cold = []
+    for s in states[: repeats // 10]:
+        junk += 1.0
+        t0 = time.perf_counter()
+        ctl.step(s, target)
+        cold.append(time.perf_counter() - t0)
     obs = [(5.0, 3.0, 1.0), (8.0, 5.0, 0.5)]
     with_obs = []
     for s in states[: repeats // 4]:
@@ -45,6 +54,7 @@ def bench_asmpc(tables_path, repeats):
         ctl.step(s, target, obs)
         with_obs.append(time.perf_counter() - t0)
     return {"step": np.asarray(outer), "step_inner": np.asarray(inner), "step_obstacles": np.asarray(with_obs),
+            "step_cold": np.asarray(cold),
             "cloud_points": len(ctl.tables.cloud_cost), "budget_us": ctl.budget_us}
 
 
@@ -61,6 +71,7 @@ def main(argv=None):
     res = bench_asmpc(a.tables, a.repeats)
     rows.append((f"AS-MPC step ({res['cloud_points']} points)", res["step"]))
     rows.append(("AS-MPC step, 2 obstacles", res["step_obstacles"]))
+    rows.append(("AS-MPC step, cold cache", res["step_cold"]))
     for N in (5, 20):
         t, _ = run_osqp(N)
         rows.append((f"OSQP condensed linear MPC, Np={N}", t))
