@@ -153,3 +153,10 @@ def test_value_query(ctl):
     assert ctl.value(TARGET, TARGET) == 0.0
     assert ctl.value((0, 0, 0), TARGET) > 0
     assert math.isnan(ctl.value((np.nan, 0, 0), TARGET)) and math.isnan(ctl.value((900, 0, 0), TARGET))
+
+
+def test_decisions_cannot_corrupt_the_tables(ctl, small_tables):
+    d = ctl.step((0.0, 0.0, 0.0), TARGET)
+    with pytest.raises(ValueError):
+        d.controls[0, 0] = 99.0
+    assert not small_tables.V.flags.writeable and not small_tables.cloud_points.flags.writeable

@@ -94,6 +94,8 @@ def load_tables(path) -> Tables:
         raise ArtifactError(path, "invariance",
                             f"invariance {inv!r}: this runtime steps on {SUPPORTED_INVARIANCE} clouds only")
     cl, rt, val = a["/cloud"], a["/runtime"], a["/value"]
+    for arr in (V, pts, ctl, cost, paths):
+        arr.setflags(write=False)      # decisions hand out views: nobody may edit the tables
     return Tables(path=str(path), sha256=art.sha256, model_name=model["name"],
                   model_parameters=json.loads(model["parameters_json"]), state_names=state_names,
                   control_names=control_names, invariance=inv, grid=grid, V=V, value_kind=val["kind"],
