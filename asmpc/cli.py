@@ -130,20 +130,21 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
         _fail(str(e))
     if budget_us is not None and not budget_us > 0:
         _fail(f"--budget-us {budget_us}: expected a positive number of microseconds")
+    tables = None
     if tables_path is None:
         cache = _cache_dir() / f"{cfg.model.name}-{cfg.sha256[:16]}.h5"
+        tables_path = str(cache)
         try:
-            tables = load_tables(cache)
+            tables = load_tables(cache)                 # a valid cached build is verified once
         except ArtifactError:
             import asmpc.offline  # noqa: F401
             click.echo(f"building tables into {cache}", err=True)
             _build(cfg, cache, None, as_json)
-            tables = None
-        tables_path = str(cache)
-    try:
-        tables = load_tables(tables_path)
-    except ArtifactError as e:
-        _fail(str(e))
+    if tables is None:
+        try:
+            tables = load_tables(tables_path)
+        except ArtifactError as e:
+            _fail(str(e))
     config_matches = tables.attrs["/"]["config_sha256"] == cfg.sha256
     if not config_matches:
         click.echo(f"warning: {tables_path} was built from a different config than {config}", err=True)

@@ -101,7 +101,8 @@ def estimate_bytes(p: ValueProblem, method: str = "auto") -> int:
     values = 8 * cells * item                                   # V, V_new, pinned values, padding, transposes
     if choose_method(p, method) == "general":
         stencils = nu * cells * (n + 1) * (4 + item) + nu * cells * item
-        work = nu * cells * (n + 1) * item + nu * cells * (3 * n + 6) * 8 * 4 // nu   # gather + one control's precompute
+        # one gather over every control, plus ~4 float64 temporaries of one control's precompute
+        work = nu * cells * (n + 1) * item + 4 * cells * (3 * n + 6) * 8
         return int(stencils + work + values)
     # shift: per-control slabs (n+1) x cells, the exceptional cells' stencils are small
     return int((n + 1) * cells * item * 2 + values + cells * 8)

@@ -44,6 +44,7 @@ class Controller:
         self.chunk_size = int(tables.chunk_size if chunk_size is None else chunk_size)
         self._interp = SimplexInterpolator(tables.grid, np)
         self._Vp = self._interp.pad(tables.V)
+        self._VTp = None if tables.V_T is None else [self._interp.pad(v) for v in tables.V_T]
         p = tables.cloud_points
         self._dx, self._dy, self._dth = (np.ascontiguousarray(p[:, i]) for i in range(3))
         self._cost = np.ascontiguousarray(tables.cloud_cost)
@@ -60,14 +61,15 @@ class Controller:
         self._inv = [float(v) for v in self._interp.inv_spacing]
 
     # ------------------------------------------------------------------ helpers
+    @staticmethod
+    def _world(state, dx, dy, dth):
+        """World pose reached from ``state`` by the body-frame displacement (dx, dy, dθ)."""
+        c, s = math.cos(state[2]), math.sin(state[2])
+        return np.array([state[0] + c * dx - s * dy, state[1] + s * dx + c * dy, _wrap(state[2] + dth)])
+
     def _fallback(self, status, t0, state=None, message=""):
         fp = self.tables.fallback_point
-        if state is not None:
-            c, s = math.cos(state[2]), math.sin(state[2])
-            pred = np.array([state[0] + c * fp[0] - s * fp[1], state[1] + s * fp[0] + c * fp[1],
-                             _wrap(state[2] + fp[2])])
-        else:
-            pred = self._nan3.copy()
+        pred = self._world(state, fp[0], fp[1], fp[2]) if state is not None else self._nan3.copy()
         return Decision(self.tables.fallback_controls.copy(), self.tables.segment_s, pred, math.inf, -1,
                         status, (time.perf_counter_ns() - t0) / 1e3, 0, message)
 
@@ -80,12 +82,14 @@ class Controller:
                 for cx, cy, r in self.tables.compiled_obstacles]
 
     def _mask(self, s, obs, margin):
-        """Points whose path comes within radius + margin of an obstacle (or, for a vehicle
-        already inside the margin, closer than it is now), and every point's
-        (smallest clearance along the path, clearance of its end) [m], +inf when no obstacle
-        is in reach. The start sample is left out: where the vehicle already is is no choice."""
+        """One pass over the obstacles in reach. Returns (kept, hit, (clearance, end)):
+        ``kept`` marks paths that come within radius + margin (or, for a vehicle already
+        inside the margin, closer than it is now), ``hit`` paths that enter an obstacle, and
+        every path's smallest clearance and end clearance [m] (+inf when none is in reach).
+        The start sample is left out: where the vehicle already is is no choice."""
         cb, sb = math.cos(s[2]), math.sin(s[2])
         blocked = np.zeros(self._n, dtype=bool)
+        hit = np.zeros(self._n, dtype=bool)
         clearance = np.full(self._n, math.inf)
         end = np.full(self._n, math.inf)
         for ox, oy, r in obs:
@@ -104,21 +108,20 @@ class Controller:
                 end[near] = np.minimum(end[near], np.sqrt(d2[:, -1]) - r)
                 # keep the margin; already inside it, at least do not come any closer
                 now = math.hypot(bx, by) - r
-                blocked[near] |= (d <= 0.0) | (d < min(margin, now))
-        return blocked, (clearance, end)
+                inside = d <= 0.0
+                hit[near] |= inside
+                blocked[near] |= inside | (d < min(margin, now))
+        return blocked, hit, (clearance, end)
 
     def _least_bad(self, t0, s, clearance):
         """Every path enters an obstacle: fly the one that stays clearest, ties broken by the
         clearance of its end point (documented fallback)."""
         along, end = clearance
         i = int(np.lexsort((-end, -along))[0])
-        clearance = along
-        cb, sb = math.cos(s[2]), math.sin(s[2])
-        dx, dy = self._dx[i], self._dy[i]
-        pred = np.array([s[0] + cb * dx - sb * dy, s[1] + sb * dx + cb * dy, _wrap(s[2] + self._dth[i])])
+        pred = self._world(s, self._dx[i], self._dy[i], self._dth[i])
         return Decision(self.tables.cloud_controls[i], self.tables.segment_s, pred, math.inf, i, Status.ALL_BLOCKED,
                         (time.perf_counter_ns() - t0) / 1e3, self._n,
-                        f"every cloud path enters an obstacle; flying the clearest ({clearance[i]:.2f} m)")
+                        f"every cloud path enters an obstacle; flying the clearest ({along[i]:.2f} m)")
 
     relative_pose = staticmethod(relative_pose)
 
@@ -143,7 +146,7 @@ class Controller:
             j = len(tb.times_s) - 1 if time_to_go_s is None else int(np.argmin(np.abs(tb.times_s - time_to_go_s)))
             if time_to_go_s is not None and abs(tb.times_s[j] - time_to_go_s) > 1e-9:
                 return math.nan
-            table = self._interp.pad(tb.V_T[j])
+            table = self._VTp[j]
         elif time_to_go_s is not None:
             return math.nan
         return float(self._interp(table, np.array(e, dtype=float).reshape(3, 1))[0])
@@ -201,10 +204,9 @@ class Controller:
         gt += (eth - self._lo[2]) * kt
         blocked, relaxed = None, False
         if obs is not None:
-            blocked, clearance = self._mask(s, obs, self.obstacle_margin_m)
+            blocked, hit, clearance = self._mask(s, obs, self.obstacle_margin_m)
             if blocked.all() and self.obstacle_margin_m > 0:
-                blocked, clearance = self._mask(s, obs, 0.0)     # keep the radius, drop the margin
-                relaxed = True
+                blocked, relaxed = hit, True                      # keep the radius, drop the margin
             if blocked.all():
                 return self._least_bad(t0, s, clearance)
         budget_ns = self.budget_us * 1e3
@@ -226,9 +228,7 @@ class Controller:
             return self._fallback(Status.UNREACHABLE, t0, s, "no cloud point has a finite value")
         if best_j - self._cost[best_i] >= self._v_max:
             return self._fallback(Status.UNREACHABLE, t0, s, "no cloud point can reach the target (V = v_max)")
-        cb, sb = math.cos(s[2]), math.sin(s[2])
-        dx, dy = self._dx[best_i], self._dy[best_i]
-        pred = np.array([s[0] + cb * dx - sb * dy, s[1] + sb * dx + cb * dy, _wrap(s[2] + self._dth[best_i])])
+        pred = self._world(s, self._dx[best_i], self._dy[best_i], self._dth[best_i])
         elapsed = (time.perf_counter_ns() - t0) / 1e3
         msg = "" if status is Status.OK else f"budget {self.budget_us:.0f} us spent after {evaluated} points"
         if relaxed:
