@@ -73,6 +73,41 @@ def test_obstacles_mask_points_whose_path_enters_them(small_tables):
     assert d.index == int(np.argmin(_brute_force(small_tables, s, TARGET, blocked)))
 
 
+def test_mask_equals_its_definition_on_random_states_and_obstacles(small_tables):
+    """kept/hit/clearance of the in-place mask against the definition, sample by sample:
+    hit = a sample (after the start) within r; kept = within r + min(margin, now)."""
+    margin = 0.5
+    ctl = Controller(small_tables, obstacle_margin_m=margin)
+    rng = np.random.default_rng(7)
+    paths = small_tables.cloud_paths[:, 1:, :2]
+    checked = 0
+    for _ in range(60):
+        s = (rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-np.pi, np.pi))
+        obs = np.column_stack([s[0] + rng.uniform(-3, 3, 3), s[1] + rng.uniform(-3, 3, 3), rng.uniform(0, 1, 3)])
+        got = ctl._mask(s, obs, margin)
+        c, sn = math.cos(s[2]), math.sin(s[2])
+        wx = s[0] + c * paths[..., 0] - sn * paths[..., 1]
+        wy = s[1] + sn * paths[..., 0] + c * paths[..., 1]
+        dist = np.stack([np.hypot(wx - ox, wy - oy) - r for ox, oy, r in obs])        # (K, N, S)
+        now = np.hypot(obs[:, 0] - s[0], obs[:, 1] - s[1]) - obs[:, 2]
+        reach = ctl._reach
+        in_reach = now + obs[:, 2] <= obs[:, 2] + margin + reach
+        if not in_reach.any():
+            assert got is None
+            continue
+        d = dist[in_reach]
+        hit = (d.min(axis=2) <= 0).any(axis=0)
+        kept = hit | (d.min(axis=2) < np.minimum(margin, now[in_reach])[:, None]).any(axis=0)
+        blocked, got_hit, clearance = got
+        np.testing.assert_array_equal(got_hit, hit)
+        np.testing.assert_array_equal(blocked, kept)
+        along, end = clearance()
+        np.testing.assert_allclose(along, d.min(axis=2).min(axis=0), atol=1e-9)
+        np.testing.assert_allclose(end, d[:, :, -1].min(axis=0), atol=1e-9)
+        checked += 1
+    assert checked > 30
+
+
 def _assert_fallback(d, status, tables):
     assert d.status is status and d.is_fallback and d.index == -1 and d.value == math.inf
     np.testing.assert_array_equal(d.controls, tables.fallback_controls)
@@ -144,7 +179,7 @@ def test_budget_exhausted_returns_best_so_far(small_tables):
 
 def test_internal_errors_are_caught_and_statused(small_tables):
     c = Controller(small_tables)
-    c._Vp = None                                 # sabotage: interpolation will raise
+    c._values = None                             # sabotage: the evaluator will raise
     d = c.step((0.0, 0.0, 0.0), TARGET)
     assert d.status is Status.INTERNAL_ERROR and "Error" in d.message and d.is_fallback
 

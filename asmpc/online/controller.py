@@ -20,6 +20,7 @@ import time
 import numpy as np
 
 from asmpc.numerics.simplex import SimplexInterpolator
+from asmpc.online.cloud_values import CloudValues, se2_grid_bounds
 from asmpc.online.decision import Decision, Status
 from asmpc.online.frames import GridBounds, as_pose, relative_pose, wrap as _wrap
 from asmpc.online.tables import Tables
@@ -42,23 +43,30 @@ class Controller:
         self.obstacle_margin_m = float(tables.obstacle_margin_m if obstacle_margin_m is None else obstacle_margin_m)
         self.budget_us = float(tables.budget_us if budget_us is None else budget_us)
         self.chunk_size = int(tables.chunk_size if chunk_size is None else chunk_size)
-        self._interp = SimplexInterpolator(tables.grid, np)
+        self._interp = SimplexInterpolator(tables.grid, np)      # single-point queries (value())
         self._Vp = self._interp.pad(tables.V)
+        # the step's evaluator: halo-padded V, preallocated buffers, cloud in chunks
+        self._values = CloudValues(tables.grid, tables.V, tables.cloud_points, tables.cloud_cost,
+                                   *se2_grid_bounds(tables.grid, tables.cloud_points), chunk_size=self.chunk_size)
         self._VTp = None if tables.V_T is None else [self._interp.pad(v) for v in tables.V_T]
         p = tables.cloud_points
         self._dx, self._dy, self._dth = (np.ascontiguousarray(p[:, i]) for i in range(3))
         self._cost = np.ascontiguousarray(tables.cloud_cost)
         self._px = np.ascontiguousarray(tables.cloud_paths[:, :, 0])
         self._py = np.ascontiguousarray(tables.cloud_paths[:, :, 1])
+        # path samples after the start, sample-major (S-1, N), their |p|², buffers (see _mask)
+        self._px1, self._py1 = np.ascontiguousarray(self._px[:, 1:].T), np.ascontiguousarray(self._py[:, 1:].T)
+        self._q1 = self._px1 ** 2 + self._py1 ** 2
+        self._d2, self._d2_tmp = np.empty_like(self._q1), np.empty_like(self._q1)
         self._n = len(self._cost)
-        self._bb = np.stack([self._px.min(axis=1), self._py.min(axis=1), self._px.max(axis=1), self._py.max(axis=1)])
         self._reach = float(np.sqrt(self._px ** 2 + self._py ** 2).max())
         self._grid_bounds = GridBounds(tables.grid)
         self._v_max = tables.v_max
         self._nan3 = np.full(3, np.nan)
-        self._buf = np.empty((3, self._n))   # cloud in the target frame (grid units), per step
         self._lo = [float(v) for v in self._interp.lower]
         self._inv = [float(v) for v in self._interp.inv_spacing]
+        self._map = np.zeros((3, 4))          # body-frame [d; 1] -> grid units, filled per step
+        self._map[2, 2] = self._inv[2]
 
     # ------------------------------------------------------------------ helpers
     @staticmethod
@@ -82,41 +90,59 @@ class Controller:
                 for cx, cy, r in self.tables.compiled_obstacles]
 
     def _mask(self, s, obs, margin):
-        """One pass over the obstacles in reach. Returns (kept, hit, (clearance, end)):
-        ``kept`` marks paths that come within radius + margin (or, for a vehicle already
-        inside the margin, closer than it is now), ``hit`` paths that enter an obstacle, and
-        every path's smallest clearance and end clearance [m] (+inf when none is in reach).
-        The start sample is left out: where the vehicle already is is no choice."""
+        """One pass over the obstacles in reach. Returns None when none is in reach (nothing
+        to mask: the step runs unmasked), else (kept, hit, clearance): ``kept`` marks paths
+        that come within radius + margin (or, for a vehicle already inside the margin,
+        closer than it is now), ``hit`` paths that enter an obstacle, and ``clearance()``
+        gives every path's smallest and end clearance [m] (computed only when needed). The
+        start sample is left out: where the vehicle already is is no choice.
+
+        Per obstacle centre b (body frame), |p - b|² - |b|² = |p|² - 2 p·b over every sample
+        in four in-place passes on preallocated sample-major buffers, then its minimum over
+        samples; the tests compare that with r² - |b|² and (r + keep)² - |b|²."""
         cb, sb = math.cos(s[2]), math.sin(s[2])
-        blocked = np.zeros(self._n, dtype=bool)
-        hit = np.zeros(self._n, dtype=bool)
-        clearance = np.full(self._n, math.inf)
-        end = np.full(self._n, math.inf)
-        for ox, oy, r in obs:
+        blocked = hit = None
+        found = []
+        d2, tmp = self._d2, self._d2_tmp
+        for ox, oy, r in obs.tolist():        # Python floats: cheap scalar arithmetic
             bx = cb * (ox - s[0]) + sb * (oy - s[1])
             by = -sb * (ox - s[0]) + cb * (oy - s[1])
-            rr = r + margin
-            if math.hypot(bx, by) > rr + self._reach:
+            dist = math.hypot(bx, by)
+            if dist > r + margin + self._reach:
                 continue                      # out of reach of every path
-            # broad phase: only paths whose bounding box meets the inflated circle's box
-            near = np.flatnonzero((self._bb[0] <= bx + rr) & (self._bb[2] >= bx - rr) &
-                                  (self._bb[1] <= by + rr) & (self._bb[3] >= by - rr))
-            if len(near):
-                d2 = (self._px[near, 1:] - bx) ** 2 + (self._py[near, 1:] - by) ** 2
-                d = np.sqrt(d2.min(axis=1)) - r
-                clearance[near] = np.minimum(clearance[near], d)
-                end[near] = np.minimum(end[near], np.sqrt(d2[:, -1]) - r)
-                # keep the margin; already inside it, at least do not come any closer
-                now = math.hypot(bx, by) - r
-                inside = d <= 0.0
-                hit[near] |= inside
-                blocked[near] |= inside | (d < min(margin, now))
-        return blocked, hit, (clearance, end)
+            np.multiply(self._px1, -2.0 * bx, out=d2)
+            np.add(d2, self._q1, out=d2)
+            np.multiply(self._py1, -2.0 * by, out=tmp)
+            np.add(d2, tmp, out=d2)
+            low = d2.min(axis=0)
+            b2 = bx * bx + by * by
+            # keep the margin; already inside it, at least do not come any closer
+            reach = r + min(margin, dist - r)
+            inside = low <= r * r - b2
+            near = (low < reach * reach - b2) if reach > 0.0 else inside
+            if blocked is None:
+                blocked, hit = near | inside, inside
+            else:
+                blocked |= near
+                blocked |= inside
+                hit |= inside
+            found.append((low, d2[-1].copy(), b2, r))
+        if not found:
+            return None
+
+        def clearance():
+            along = np.full(self._n, math.inf)
+            end = np.full(self._n, math.inf)
+            for low, last, b2, r in found:
+                np.minimum(along, np.sqrt(np.maximum(low + b2, 0.0)) - r, out=along)
+                np.minimum(end, np.sqrt(np.maximum(last + b2, 0.0)) - r, out=end)
+            return along, end
+        return blocked, hit, clearance
 
     def _least_bad(self, t0, s, clearance):
         """Every path enters an obstacle: fly the one that stays clearest, ties broken by the
         clearance of its end point (documented fallback)."""
-        along, end = clearance
+        along, end = clearance()
         i = int(np.lexsort((-end, -along))[0])
         pred = self._world(s, self._dx[i], self._dy[i], self._dth[i])
         return Decision(self.tables.cloud_controls[i], self.tables.segment_s, pred, math.inf, i, Status.ALL_BLOCKED,
@@ -192,32 +218,27 @@ class Controller:
         phi = s[2] - t[2]
         kx, ky, kt = self._inv
         c, sn = math.cos(phi), math.sin(phi)
-        pts = self._buf
-        gx, gy, gt = pts[0], pts[1], pts[2]
-        np.multiply(self._dx, c * kx, out=gx)
-        gx -= (sn * kx) * self._dy
-        gx += (ex - self._lo[0]) * kx
-        np.multiply(self._dx, sn * ky, out=gy)
-        gy += (c * ky) * self._dy
-        gy += (ey - self._lo[1]) * ky
-        np.multiply(self._dth, kt, out=gt)
-        gt += (eth - self._lo[2]) * kt
+        A = self._map
+        A[0, 0], A[0, 1], A[0, 3] = c * kx, -sn * kx, (ex - self._lo[0]) * kx
+        A[1, 0], A[1, 1], A[1, 3] = sn * ky, c * ky, (ey - self._lo[1]) * ky
+        A[2, 3] = (eth - self._lo[2]) * kt
+        self._values.set_map(A)
         blocked, relaxed = None, False
         if obs is not None:
-            blocked, hit, clearance = self._mask(s, obs, self.obstacle_margin_m)
-            if blocked.all() and self.obstacle_margin_m > 0:
-                blocked, relaxed = hit, True                      # keep the radius, drop the margin
-            if blocked.all():
-                return self._least_bad(t0, s, clearance)
+            masked = self._mask(s, obs, self.obstacle_margin_m)
+            if masked is not None:
+                blocked, hit, clearance = masked
+                if blocked.all() and self.obstacle_margin_m > 0:
+                    blocked, relaxed = hit, True                  # keep the radius, drop the margin
+                if blocked.all():
+                    return self._least_bad(t0, s, clearance)
         budget_ns = self.budget_us * 1e3
         best_j, best_i, evaluated, status = math.inf, -1, 0, Status.OK
-        for lo in range(0, self._n, self.chunk_size):
-            hi = min(lo + self.chunk_size, self._n)
-            v = self._interp.interpolate_grid_units(self._Vp, pts[:, lo:hi])
-            j = self._cost[lo:hi] + v
+        for chunk, (lo, hi) in enumerate(self._values.bounds):
+            j = self._values.values(chunk)
             if blocked is not None:
-                j = np.where(blocked[lo:hi], math.inf, j)
-            k = int(np.argmin(j))
+                np.copyto(j, math.inf, where=blocked[lo:hi])
+            k = int(j.argmin())
             if j[k] < best_j:
                 best_j, best_i = float(j[k]), lo + k
             evaluated = hi

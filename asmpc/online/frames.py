@@ -15,7 +15,10 @@ def wrap(a: float) -> float:
 
 
 def as_pose(v):
-    """``v`` as a finite (x, y, θ) float array, or None (never raises)."""
+    """``v`` as a finite (x, y, θ) tuple of Python floats, or None (never raises).
+
+    Python floats, not a numpy array: the step's scalar arithmetic on them is several times
+    cheaper than on numpy scalars."""
     try:
         a = np.asarray(v, dtype=float)
     except (TypeError, ValueError):
@@ -25,7 +28,7 @@ def as_pose(v):
     x, y, t = a.tolist()
     if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(t)):
         return None
-    return a
+    return x, y, t
 
 
 def relative_pose(state, target):
