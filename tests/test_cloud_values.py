@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from asmpc.numerics import GridSpec, SimplexInterpolator
-from asmpc.online.cloud_values import CloudValues, halo_table, se2_grid_bounds
+from asmpc.online.cloud_values import CloudValues, HaloTable, halo_table, se2_grid_bounds
 
 GRIDS = [
     GridSpec((-1.0,), (3.0,), (7,), (False,)),
@@ -37,7 +37,7 @@ def test_equals_reference_interpolation_for_random_affine_maps(grid):
     lin_bound = 2.0 * 1.5 * n
     g_low = np.full(n, -1.0 - lin_bound)
     g_high = shape + lin_bound
-    cv = CloudValues(grid, V, pts, cost, g_low, g_high, chunk_size=128)
+    cv = CloudValues(HaloTable(grid, V, g_low, g_high), pts, cost, g_low, g_high, chunk_size=128)
     assert len(cv.bounds) == 3
     for _ in range(20):
         A = np.column_stack([rng.uniform(-2, 2, size=(n, n)), rng.uniform(-1, shape)])
@@ -55,14 +55,16 @@ def test_exact_on_nodes_and_on_affine_values():
     V = rng.normal(size=g.shape)
     nodes = np.stack(np.meshgrid(*[np.arange(s, dtype=float) for s in g.shape], indexing="ij")).reshape(3, -1).T
     A = np.column_stack([np.eye(3), np.zeros(3)])
-    cv = CloudValues(g, V, nodes, np.zeros(len(nodes)), [-1, -1, -1], np.asarray(g.shape, float) + 1)
+    lo, hi = [-1, -1, -1], np.asarray(g.shape, float) + 1
+    cv = CloudValues(HaloTable(g, V, lo, hi), nodes, np.zeros(len(nodes)), lo, hi)
     cv.set_map(A)
     np.testing.assert_allclose(cv.values(0), V.ravel(), atol=1e-13, rtol=0)
     a, b = rng.normal(size=3), rng.normal()
     lin = (np.stack(np.meshgrid(*[np.arange(s, dtype=float) for s in g.shape], indexing="ij"), -1) @ a + b)
     g_nonper = GridSpec(g.lower, g.upper, g.shape, (False, False, False))
     inside = rng.uniform(0, np.asarray(g.shape) - 1.0, size=(400, 3))
-    cv = CloudValues(g_nonper, lin, inside, np.zeros(400), [-1, -1, -1], np.asarray(g.shape, float))
+    lo, hi = [-1, -1, -1], np.asarray(g.shape, float)
+    cv = CloudValues(HaloTable(g_nonper, lin, lo, hi), inside, np.zeros(400), lo, hi)
     cv.set_map(A)
     np.testing.assert_allclose(cv.values(0), inside @ a + b, atol=1e-12, rtol=0)
 
@@ -98,7 +100,33 @@ def test_se2_bounds_cover_every_rotation_and_position():
 
 def test_bad_construction_is_refused():
     g = GRIDS[3]
+    lo, hi = [0, 0, 0], [1, 1, 1]
+    halo = HaloTable(g, np.zeros(g.shape), lo, hi)
     with pytest.raises(ValueError, match="cloud points"):
-        CloudValues(g, np.zeros(g.shape), np.zeros((4, 2)), np.zeros(4), [0, 0, 0], [1, 1, 1])
+        CloudValues(halo, np.zeros((4, 2)), np.zeros(4), lo, hi)
+    with pytest.raises(ValueError, match="cloud cost"):
+        CloudValues(halo, np.zeros((4, 3)), np.zeros(5), lo, hi)
     with pytest.raises(ValueError, match="finite"):
-        CloudValues(g, np.zeros(g.shape), np.zeros((4, 3)), np.zeros(4), [0, 0, -np.inf], [1, 1, 1])
+        HaloTable(g, np.zeros(g.shape), [0, 0, -np.inf], hi)
+    with pytest.raises(ValueError, match="3 entries"):
+        HaloTable(g, np.zeros(g.shape), [0, 0], hi)
+
+
+def test_one_halo_serves_several_clouds_and_refuses_a_wider_one():
+    """A halo sized for the widest cloud serves a narrower one (same values as its own
+    halo); a cloud reaching beyond the halo is refused at setup, not read out of bounds."""
+    g = GRIDS[3]
+    rng = np.random.default_rng(3)
+    V = rng.normal(size=g.shape)
+    wide_pts, narrow_pts = rng.uniform(-1.5, 1.5, (50, 3)), rng.uniform(-0.4, 0.4, (40, 3))
+    wide, narrow = se2_grid_bounds(g, wide_pts), se2_grid_bounds(g, narrow_pts)
+    shared = HaloTable(g, V, *wide)
+    own = HaloTable(g, V, *narrow)
+    assert shared.covers(*narrow) and not own.covers(*wide)
+    a, b = CloudValues(shared, narrow_pts, np.zeros(40), *narrow), CloudValues(own, narrow_pts, np.zeros(40), *narrow)
+    A = np.column_stack([np.diag(1.0 / g.spacing), [4.0, 3.0, 6.0]])
+    a.set_map(A)
+    b.set_map(A)
+    np.testing.assert_allclose(a.values(0), b.values(0), atol=1e-13, rtol=0)
+    with pytest.raises(ValueError, match="does not cover"):
+        CloudValues(own, wide_pts, np.zeros(50), *wide)

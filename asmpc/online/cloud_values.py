@@ -98,58 +98,90 @@ class _Chunk:
         self.J = np.empty(N)
 
 
+class HaloTable:
+    """V padded once (see :func:`halo_table`) for clouds whose grid-unit coordinates stay in
+    [``g_low``, ``g_high``] (n,) [nodes], with the vertex-index matrices of its layout.
+
+    Several clouds over one value function (e.g. one cloud per initial body velocity) can
+    share one HaloTable sized for the widest of them.
+    """
+
+    def __init__(self, grid: GridSpec, V: np.ndarray, g_low, g_high):
+        n = grid.ndim
+        g_low, g_high = _bounds(n, g_low, g_high)
+        shape = np.asarray(grid.shape)
+        # base = floor(g) in [floor(low), floor(high)]; its far vertex one node further
+        self.pad_lo = np.maximum(0, -np.floor(g_low).astype(int) + 1)
+        self.pad_hi = np.maximum(0, np.floor(g_high).astype(int) + 3 - shape)
+        self.grid, self.n = grid, n
+        self.table = halo_table(grid, V, self.pad_lo, self.pad_hi)
+        self.table.setflags(write=False)
+        self.flat = self.table.reshape(-1)
+        pstrides = np.ones(n, dtype=np.int64)
+        for i in range(n - 2, -1, -1):
+            pstrides[i] = pstrides[i + 1] * self.table.shape[i + 1]
+        self.D, self.K = _vertex_matrix(n, pstrides)
+        self.L = np.vstack([np.eye(n), self.D])      # E = L @ A: grid units and their differences
+        self.offset = self.pad_lo.astype(float)       # grid units -> padded grid units
+
+    def covers(self, g_low, g_high) -> bool:
+        """True if every coordinate in [g_low, g_high] lands inside the halo."""
+        g_low, g_high = _bounds(self.n, g_low, g_high)
+        shape = np.asarray(self.grid.shape)
+        return bool(np.all(np.floor(g_low) + self.pad_lo >= 0)
+                    and np.all(np.floor(g_high) + 1 <= shape - 1 + self.pad_hi))
+
+
+def _bounds(n, g_low, g_high):
+    g_low, g_high = np.asarray(g_low, float).reshape(-1), np.asarray(g_high, float).reshape(-1)
+    if g_low.shape != (n,) or g_high.shape != (n,):
+        raise ValueError(f"grid-unit bounds must have {n} entries each")
+    if not (np.all(np.isfinite(g_low)) and np.all(np.isfinite(g_high))):
+        raise ValueError("grid-unit bounds of the cloud must be finite")
+    return g_low, g_high
+
+
 class CloudValues:
     """cost_i + V(A [p_i; 1]) for every cloud point p_i, A an (n, n+1) affine map to grid units.
 
     ``points`` (N, n) and ``cost`` (N,) are the stored cloud; ``g_low``/``g_high`` (n,) bound
     the grid-unit coordinates [nodes] any map passed to :meth:`set_map` can produce (the
-    caller's promise: it checks the sampled state against the table first); the halo is
-    sized from them. ``chunk_size`` splits the cloud for budget checks between chunks.
+    caller's promise: it checks the sampled state against the table first), and ``halo``
+    must cover them (checked here, once). ``chunk_size`` splits the cloud for budget checks
+    between chunks.
     """
 
-    def __init__(self, grid: GridSpec, V: np.ndarray, points: np.ndarray, cost: np.ndarray,
-                 g_low, g_high, chunk_size: int = 4096):
-        n = grid.ndim
+    def __init__(self, halo: HaloTable, points: np.ndarray, cost: np.ndarray, g_low, g_high,
+                 chunk_size: int = 4096):
+        n = halo.n
         pts = np.asarray(points, dtype=np.float64)
         if pts.ndim != 2 or pts.shape[1] != n:
             raise ValueError(f"cloud points must be (N, {n}), got {pts.shape}")
-        g_low, g_high = np.asarray(g_low, float), np.asarray(g_high, float)
-        if not (np.all(np.isfinite(g_low)) and np.all(np.isfinite(g_high))):
-            raise ValueError("grid-unit bounds of the cloud must be finite")
-        shape = np.asarray(grid.shape)
-        # base = floor(g) in [floor(low), floor(high)]; its far vertex one node further
-        self.pad_lo = np.maximum(0, -np.floor(g_low).astype(int) + 1)
-        self.pad_hi = np.maximum(0, np.floor(g_high).astype(int) + 3 - shape)
-        self.table = halo_table(grid, V, self.pad_lo, self.pad_hi)
-        self._flat = self.table.reshape(-1)
-        pstrides = np.ones(n, dtype=np.int64)
-        for i in range(n - 2, -1, -1):
-            pstrides[i] = pstrides[i + 1] * self.table.shape[i + 1]
-        self._D, self._K = _vertex_matrix(n, pstrides)
-        m = self._D.shape[0]
-        self.n, self.size = n, len(pts)
-        self._L = np.vstack([np.eye(n), self._D])   # E = L @ A
+        cost = np.asarray(cost, dtype=np.float64)
+        if cost.shape != (len(pts),):
+            raise ValueError(f"cloud cost must be ({len(pts)},), got {cost.shape}")
+        if not halo.covers(g_low, g_high):
+            raise ValueError("the halo table does not cover this cloud's grid-unit bounds")
+        self.halo, self.n, self.size = halo, n, len(pts)
+        m = halo.D.shape[0]
         self.E = np.empty((n + m, n + 1))
         self._A = np.empty((n, n + 1))
-        self._halo = self.pad_lo.astype(float)
         self._w = np.ones(n + 2)
         ph = np.vstack([pts.T, np.ones((1, len(pts)))])
-        cost = np.asarray(cost, dtype=np.float64)
         step = max(1, int(chunk_size))
         self.bounds = [(lo, min(lo + step, len(pts))) for lo in range(0, len(pts), step)]
         self._chunks = [_Chunk(n, m, np.ascontiguousarray(ph[:, lo:hi]), cost[lo:hi]) for lo, hi in self.bounds]
 
     @property
     def nbytes(self) -> int:
-        """Memory held (halo table + buffers) [bytes]."""
-        bufs = sum(a.nbytes for c in self._chunks for a in (c.points_h, c.Y, c.Z, c.f, c.idx_f, c.idx, c.vals, c.J))
-        return int(self.table.nbytes + bufs)
+        """Memory held by the buffers [bytes] (the halo table is counted by itself)."""
+        return int(sum(a.nbytes for c in self._chunks for a in (c.points_h, c.Y, c.Z, c.f, c.idx_f, c.idx, c.vals, c.J)))
 
     def set_map(self, A) -> None:
         """Take the step's affine map A (n, n+1): body-frame [p; 1] -> grid units [nodes]."""
         np.add(A, 0.0, out=self._A)
-        self._A[:, -1] += self._halo
-        np.matmul(self._L, self._A, out=self.E)
+        self._A[:, -1] += self.halo.offset
+        np.matmul(self.halo.L, self._A, out=self.E)
 
     def values(self, k: int) -> np.ndarray:
         """J of chunk ``k`` (a view, overwritten by the next call for that chunk)."""
@@ -157,9 +189,9 @@ class CloudValues:
         np.matmul(self.E, c.points_h, out=c.Y)
         np.floor(c.Y, out=c.Z[:-1])
         np.subtract(c.Y[:n], c.Z[:n], out=c.f)
-        np.matmul(self._K, c.Z, out=c.idx_f)
+        np.matmul(self.halo.K, c.Z, out=c.idx_f)
         np.copyto(c.idx, c.idx_f, casting="unsafe")
-        self._flat.take(c.idx, out=c.vals[:2 * n + 1], mode="clip")
+        self.halo.flat.take(c.idx, out=c.vals[:2 * n + 1], mode="clip")
         d = c.vals[n:2 * n]
         np.subtract(d, c.vals[:n], out=d)
         np.multiply(d, c.f, out=d)
@@ -184,4 +216,4 @@ def se2_grid_bounds(grid: GridSpec, points: np.ndarray):
     return lo - 1e-9, top + hi + 1e-9
 
 
-__all__ = ["CloudValues", "halo_table", "se2_grid_bounds"]
+__all__ = ["CloudValues", "HaloTable", "halo_table", "se2_grid_bounds"]

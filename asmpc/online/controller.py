@@ -20,7 +20,7 @@ import time
 import numpy as np
 
 from asmpc.numerics.simplex import SimplexInterpolator
-from asmpc.online.cloud_values import CloudValues, se2_grid_bounds
+from asmpc.online.cloud_values import CloudValues, HaloTable, se2_grid_bounds
 from asmpc.online.decision import Decision, Status
 from asmpc.online.frames import GridBounds, as_pose, relative_pose, wrap as _wrap
 from asmpc.online.tables import Tables
@@ -46,8 +46,10 @@ class Controller:
         self._interp = SimplexInterpolator(tables.grid, np)      # single-point queries (value())
         self._Vp = self._interp.pad(tables.V)
         # the step's evaluator: halo-padded V, preallocated buffers, cloud in chunks
-        self._values = CloudValues(tables.grid, tables.V, tables.cloud_points, tables.cloud_cost,
-                                   *se2_grid_bounds(tables.grid, tables.cloud_points), chunk_size=self.chunk_size)
+        reach = se2_grid_bounds(tables.grid, tables.cloud_points)
+        self._halo = HaloTable(tables.grid, tables.V, *reach)
+        self._values = CloudValues(self._halo, tables.cloud_points, tables.cloud_cost, *reach,
+                                   chunk_size=self.chunk_size)
         self._VTp = None if tables.V_T is None else [self._interp.pad(v) for v in tables.V_T]
         p = tables.cloud_points
         self._dx, self._dy, self._dth = (np.ascontiguousarray(p[:, i]) for i in range(3))
