@@ -179,7 +179,7 @@ class CloudValues:
 
     def set_map(self, A) -> None:
         """Take the step's affine map A (n, n+1): body-frame [p; 1] -> grid units [nodes]."""
-        np.add(A, 0.0, out=self._A)
+        np.copyto(self._A, A)
         self._A[:, -1] += self.halo.offset
         np.matmul(self.halo.L, self._A, out=self.E)
 

@@ -119,25 +119,25 @@ class Controller:
             low = d2.min(axis=0)
             b2 = bx * bx + by * by
             # keep the margin; already inside it, at least do not come any closer
-            reach = r + min(margin, dist - r)
+            keep_r = r + min(margin, dist - r)
             inside = low <= r * r - b2
-            near = (low < reach * reach - b2) if reach > 0.0 else inside
+            near = (low < keep_r * keep_r - b2) if keep_r > 0.0 else inside
             if blocked is None:
                 blocked, hit = near | inside, inside
             else:
                 blocked |= near
                 blocked |= inside
                 hit |= inside
-            found.append((low, d2[-1].copy(), b2, r))
+            found.append((low, bx, by, r))
         if not found:
             return None
 
         def clearance():
             along = np.full(self._n, math.inf)
             end = np.full(self._n, math.inf)
-            for low, last, b2, r in found:
-                np.minimum(along, np.sqrt(np.maximum(low + b2, 0.0)) - r, out=along)
-                np.minimum(end, np.sqrt(np.maximum(last + b2, 0.0)) - r, out=end)
+            for low, bx, by, r in found:
+                np.minimum(along, np.sqrt(np.maximum(low + (bx * bx + by * by), 0.0)) - r, out=along)
+                np.minimum(end, np.hypot(self._px1[-1] - bx, self._py1[-1] - by) - r, out=end)
             return along, end
         return blocked, hit, clearance
 
