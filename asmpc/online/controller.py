@@ -51,8 +51,6 @@ class Controller:
         self._values = CloudValues(self._halo, tables.cloud_points, tables.cloud_cost, *reach,
                                    chunk_size=self.chunk_size)
         self._VTp = None if tables.V_T is None else [self._interp.pad(v) for v in tables.V_T]
-        p = tables.cloud_points
-        self._dx, self._dy, self._dth = (np.ascontiguousarray(p[:, i]) for i in range(3))
         self._cost = np.ascontiguousarray(tables.cloud_cost)
         self._px = np.ascontiguousarray(tables.cloud_paths[:, :, 0])
         self._py = np.ascontiguousarray(tables.cloud_paths[:, :, 1])
@@ -146,7 +144,7 @@ class Controller:
         clearance of its end point (documented fallback)."""
         along, end = clearance()
         i = int(np.lexsort((-end, -along))[0])
-        pred = self._world(s, self._dx[i], self._dy[i], self._dth[i])
+        pred = self._world(s, *self.tables.cloud_points[i].tolist())
         return Decision(self.tables.cloud_controls[i], self.tables.segment_s, pred, math.inf, i, Status.ALL_BLOCKED,
                         (time.perf_counter_ns() - t0) / 1e3, self._n,
                         f"every cloud path enters an obstacle; flying the clearest ({along[i]:.2f} m)")
@@ -251,7 +249,7 @@ class Controller:
             return self._fallback(Status.UNREACHABLE, t0, s, "no cloud point has a finite value")
         if best_j - self._cost[best_i] >= self._v_max:
             return self._fallback(Status.UNREACHABLE, t0, s, "no cloud point can reach the target (V = v_max)")
-        pred = self._world(s, self._dx[best_i], self._dy[best_i], self._dth[best_i])
+        pred = self._world(s, *self.tables.cloud_points[best_i].tolist())
         elapsed = (time.perf_counter_ns() - t0) / 1e3
         msg = "" if status is Status.OK else f"budget {self.budget_us:.0f} us spent after {evaluated} points"
         if relaxed:
