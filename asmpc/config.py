@@ -2,17 +2,26 @@
 
 A vehicle config says what to compile (model, control set, horizon, cost, target set,
 value grid, cloud, runtime budget); a scenario config says what mission to fly with it.
-Every error names the file, the key, the value found and what was expected
+Every error names the file, the dotted key, the value found and what was expected
 (:class:`ConfigError`; the CLI turns it into exit code 2). See ``docs/config.md``.
+
+Everything is checked here, before any JAX work: types, finiteness, the physical ranges
+each model declares (``parameter_ranges``, ``state_limits``), cross-field relations
+(integration step <= segment, a DP step that does not leave the grid, a target set that
+holds a grid node, enough sweeps to reach the grid's far side) and work estimates against
+the caps below (:func:`estimate_work`). This module imports numpy only.
 """
 
 from __future__ import annotations
 
+import difflib
 import hashlib
 import itertools
+import json
 import math
+import os
 import tomllib
-from dataclasses import dataclass
+from dataclasses import MISSING, asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -23,14 +32,52 @@ from asmpc.numerics.grid import GridSpec
 
 _MISSING = object()
 
+# --- caps on the work a config may ask for (docs/config.md, "Limits") -----------------------
+MAX_CONFIG_BYTES = 1 << 20          # a config file larger than 1 MiB is refused
+MAX_CONTROLS = 1024                 # |Ω_ε| = prod(controls.levels)
+MAX_SEQUENCES = 2_000_000           # |Ω_ε|^segments, for the cloud and for the reference cloud
+MAX_SUBSTEPS_PER_SEGMENT = 10_000   # segment / integration_step_s
+MAX_CLOUD_STEPS = 500_000_000       # RK4 steps of the cloud + reference cloud (sequences x steps)
+MAX_CELLS = 100_000_000             # value-grid nodes
+MAX_DP_SUBSTEPS = 1000              # value.substeps
+MAX_TRANSITIONS = 2_000_000_000     # grid nodes x controls (one DP step's transitions)
+MAX_DP_RK4 = 20_000_000_000         # grid nodes x controls x value.substeps
+MAX_ITERATIONS = 1_000_000          # value.max_iterations
+MAX_TIME_S = 1.0e5                  # any duration: horizons, time limits [s]
+MAX_WEIGHT = 1.0e6                  # cost weights
+MAX_WORLD_M = 1.0e7                 # |coordinate| of a pose or obstacle in a mission [m]
+
 
 class ConfigError(ValueError):
     """A configuration value is missing, mistyped or out of range."""
 
     def __init__(self, source: str, key: str, value: Any, expected: str):
         self.source, self.key, self.value, self.expected = source, key, value, expected
-        shown = "<missing>" if value is _MISSING else repr(value)
-        super().__init__(f"{source}: {key} = {shown}: expected {expected}")
+        super().__init__(f"{source}: {key} = {_show(value)}: expected {expected}")
+
+
+def _show(value) -> str:
+    if value is _MISSING:
+        return "<missing>"
+    s = repr(value)
+    return s if len(s) <= 120 else s[:100] + f"… ({len(s)} characters)"
+
+
+def _num_ok(x, integer=False) -> bool:
+    if isinstance(x, bool):
+        return False
+    if integer:
+        return isinstance(x, int)
+    return isinstance(x, int) or (isinstance(x, float) and math.isfinite(x))
+
+
+def _fmt(x) -> str:
+    return f"{x:g}" if isinstance(x, float) else str(x)
+
+
+def _did_you_mean(name: str, candidates) -> str | None:
+    m = difflib.get_close_matches(name, sorted(candidates), n=1, cutoff=0.7)
+    return m[0] if m else None
 
 
 class _Reader:
@@ -46,12 +93,21 @@ class _Reader:
     def error(self, name, value, expected):
         return ConfigError(self.source, self.key(name), value, expected)
 
+    def _missing(self, name, expected):
+        """A required key is absent: report a close misspelling as the unknown key it is."""
+        unused = [k for k in self.data if k not in self.used and isinstance(k, str)]
+        close = _did_you_mean(name, unused)
+        if close is not None:
+            return ConfigError(self.source, self.key(close), self.data[close],
+                               f"no such key (did you mean {name!r}? {self.key(name)} is required)")
+        return self.error(name, _MISSING, expected)
+
     def table(self, name: str, required: bool = True) -> "_Reader":
         self.used.add(name)
         v = self.data.get(name, _MISSING)
         if v is _MISSING:
             if required:
-                raise self.error(name, v, "a table [" + self.key(name) + "]")
+                raise self._missing(name, "a table [" + self.key(name) + "]")
             v = {}
         if not isinstance(v, dict):
             raise self.error(name, v, "a table")
@@ -61,19 +117,26 @@ class _Reader:
         self.used.add(name)
         v = self.data.get(name, default)
         if v is _MISSING:
-            raise self.error(name, v, "a value (required)")
+            raise self._missing(name, "a value (required)")
         return v
 
-    def number(self, name, default=_MISSING, *, low=None, high=None, low_open=False, integer=False):
+    def number(self, name, default=_MISSING, *, low=None, high=None, low_open=False, integer=False,
+               unit=""):
         v = self.get(name, default)
         kind = "an integer" if integer else "a number"
-        ok_type = isinstance(v, int) if integer else isinstance(v, (int, float))
-        if isinstance(v, bool) or not ok_type or (not integer and not math.isfinite(v)):
-            raise self.error(name, v, kind)
+        want = kind
+        if low is not None:
+            want += f" {'>' if low_open else '>='} {_fmt(low)}"
+        if high is not None:
+            want += f"{' and' if low is not None else ''} <= {_fmt(high)}"
+        if unit:
+            want += f" {unit}"
+        if not _num_ok(v, integer):
+            raise self.error(name, v, want)
         if low is not None and (v <= low if low_open else v < low):
-            raise self.error(name, v, f"{kind} {'>' if low_open else '>='} {low}")
+            raise self.error(name, v, want)
         if high is not None and v > high:
-            raise self.error(name, v, f"{kind} <= {high}")
+            raise self.error(name, v, want)
         return v
 
     def boolean(self, name, default=_MISSING):
@@ -89,19 +152,25 @@ class _Reader:
         return v
 
     def vector(self, name, length=None, default=_MISSING, *, integer=False, low=None, low_open=False,
-               kind=None):
+               high=None, what=None):
         v = self.get(name, default)
-        want = f"a list of {length if length is not None else ''} {'integers' if integer else 'numbers'}"
+        want = f"a list of {length} " if length is not None else "a list of "
+        want += "integers" if integer else "numbers"
         if low is not None:
-            want += f" each {'>' if low_open else '>='} {low}"
+            want += f" each {'>' if low_open else '>='} {_fmt(low)}"
+        if high is not None:
+            want += f"{' and' if low is not None else ' each'} <= {_fmt(high)}"
+        if what:
+            want += f" ({what})"
         if not isinstance(v, list) or (length is not None and len(v) != length):
-            raise self.error(name, v, want.replace("  ", " "))
+            raise self.error(name, v, want)
         for x in v:
-            bad_type = isinstance(x, bool) or not (isinstance(x, int) if integer else isinstance(x, (int, float)))
-            if bad_type or (not integer and not math.isfinite(x)):
-                raise self.error(name, v, want.replace("  ", " "))
+            if not _num_ok(x, integer):
+                raise self.error(name, v, want)
             if low is not None and (x <= low if low_open else x < low):
-                raise self.error(name, v, want.replace("  ", " "))
+                raise self.error(name, v, want)
+            if high is not None and x > high:
+                raise self.error(name, v, want)
         return list(v)
 
     def bools(self, name, length, default=_MISSING):
@@ -111,22 +180,41 @@ class _Reader:
         return list(v)
 
     def check_unknown(self):
-        extra = sorted(set(self.data) - self.used)
+        extra = sorted((k for k in self.data if k not in self.used), key=str)
         if extra:
-            raise ConfigError(self.source, self.key(extra[0]), self.data[extra[0]], "no such key (misspelt?)")
+            k = extra[0]
+            close = _did_you_mean(k, self.used)
+            hint = f"no such key (did you mean {close!r}?)" if close else \
+                "no such key (known here: " + ", ".join(sorted(self.used)) + ")"
+            raise ConfigError(self.source, self.key(k), self.data[k], hint)
 
 
 def _parse_toml(path: Path | str, text: str | None):
     source = str(path)
     if text is None:
         try:
-            text = Path(path).read_text()
+            p = Path(path)
+            if p.is_dir():
+                raise ConfigError(source, "<file>", source, "a config file (this is a directory)")
+            size = p.stat().st_size
+            if size > MAX_CONFIG_BYTES:
+                raise ConfigError(source, "<file>", f"{size} bytes", f"a config file under {MAX_CONFIG_BYTES} bytes")
+            raw = p.read_bytes()
         except OSError as e:
-            raise ConfigError(source, "<file>", source, f"a readable file ({e.strerror})") from None
+            raise ConfigError(source, "<file>", source, f"a readable file ({e.strerror or e})") from None
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as e:
+            raise ConfigError(source, "<file>", f"{len(raw)} bytes, not UTF-8 at byte {e.start}",
+                              "a UTF-8 text file (TOML)") from None
+    if len(text) > MAX_CONFIG_BYTES:
+        raise ConfigError(source, "<file>", f"{len(text)} characters", f"a config under {MAX_CONFIG_BYTES} bytes")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(source, "<syntax>", str(e), "valid TOML") from None
+    except (ValueError, RecursionError) as e:   # e.g. embedded NUL, absurd nesting
+        raise ConfigError(source, "<syntax>", type(e).__name__, "valid TOML text") from None
     return source, text, data
 
 
@@ -142,6 +230,8 @@ class HorizonConfig:
 
     @property
     def substeps_per_segment(self) -> int:
+        """RK4 steps per segment: segment / integration_step_s rounded (the step actually used,
+        segment / substeps, is recorded in the artifact as /cloud@integration_step_s)."""
         return max(1, int(round(self.segment_s / self.integration_step_s)))
 
 
@@ -181,6 +271,7 @@ class ValueConfig:
     max_memory_gb: float    # refuse builds whose estimate exceeds this
     constraints: object = None   # asmpc.models.constraints.Constraints (obstacles, state box) or None
     horizon_s: float | None = None   # None: V (first exit / infinite); T: time-indexed V_T tables
+    allow_unconverged: bool = False  # write tables whose value iteration stopped at max_iterations
 
 
 @dataclass(frozen=True)
@@ -206,6 +297,22 @@ class RuntimeConfig:
 
 
 @dataclass(frozen=True)
+class WorkEstimate:
+    """What a build of a config will do, estimated from the config alone (no JAX)."""
+    controls: int             # |Ω_ε|
+    sequences: int            # cloud sequences |Ω_ε|^segments
+    reference_sequences: int  # reference cloud sequences
+    cloud_steps: int          # RK4 steps of both clouds
+    cloud_bytes: int          # their paths (float64)
+    cells: int                # value-grid nodes
+    transitions: int          # cells x controls
+    dp_rk4: int               # cells x controls x value.substeps
+    dp_bytes: int             # peak DP memory (asmpc.offline.value.estimate_bytes, plus V_T tables)
+    memory_limit_bytes: int   # min(value.max_memory_gb, 80% of physical memory)
+    min_sweeps: int           # sweeps for information to cross the grid (first-exit problems)
+
+
+@dataclass(frozen=True)
 class VehicleConfig:
     source: str
     text: str
@@ -222,7 +329,55 @@ class VehicleConfig:
 
     @property
     def sha256(self) -> str:
+        """SHA-256 of the raw config text (provenance; stored as /@config_sha256)."""
         return hashlib.sha256(self.text.encode()).hexdigest()
+
+    def canonical(self) -> dict:
+        """The parsed, defaulted config as plain JSON data: what the tables depend on.
+
+        Comments, key order, spelling of numbers (``2`` vs ``2.0``) and the build-resource
+        knobs ``value.max_memory_gb`` and ``value.allow_unconverged`` do not enter it."""
+        v = self.value
+        c = v.constraints
+        f = lambda xs: [float(x) for x in xs]          # noqa: E731
+        return {
+            "canonical_version": 1,
+            "model": {"name": self.model.name,
+                      "parameters": {k: (x if isinstance(x, int) and not isinstance(x, bool) else float(x))
+                                     for k, x in sorted(self.model.parameters().items())}},
+            "controls": {"levels": [int(x) for x in self.control_levels]},
+            "horizon": {"delta_s": float(self.horizon.delta_s), "segments": int(self.horizon.segments),
+                        "integration_step_s": float(self.horizon.integration_step_s)},
+            "cost": {"time": float(self.cost.time), "state": f(self.cost.state), "control": f(self.cost.control),
+                     "terminal": f(self.terminal_weights)},
+            "target": {k: (x if isinstance(x, str) else float(x)) for k, x in asdict(self.target).items()},
+            "value": {"lower": f(v.grid.lower), "upper": f(v.grid.upper), "points": [int(x) for x in v.grid.shape],
+                      "periodic": [bool(x) for x in v.grid.periodic], "dt_s": float(v.dt_s),
+                      "substeps": int(v.substeps), "max_iterations": int(v.max_iterations),
+                      "tolerance": float(v.tolerance), "v_max": float(v.v_max), "dtype": v.dtype,
+                      "horizon_s": None if v.horizon_s is None else float(v.horizon_s),
+                      "obstacles": [f(o) for o in c.obstacles] if c is not None else [],
+                      "state_lower": f(c.lower) if c is not None and c.lower is not None else None,
+                      "state_upper": f(c.upper) if c is not None and c.upper is not None else None},
+            "cloud": {"merge_resolution": f(self.cloud.merge_resolution),
+                      "reference_levels": [int(x) for x in self.cloud.reference_levels],
+                      "heading_scale_m": float(self.cloud.heading_scale_m)},
+            "runtime": {"budget_us": float(self.runtime.budget_us), "chunk_size": int(self.runtime.chunk_size),
+                        "fallback_control": f(self.runtime.fallback_control),
+                        "obstacle_margin_m": float(self.runtime.obstacle_margin_m)},
+            "backward": None if self.backward is None else {
+                "target": {k: (x if isinstance(x, str) else float(x)) for k, x in asdict(self.backward.target).items()},
+                "horizon_s": float(self.backward.horizon_s)},
+        }
+
+    @property
+    def canonical_json(self) -> str:
+        return json.dumps(self.canonical(), sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+    @property
+    def canonical_sha256(self) -> str:
+        """SHA-256 of :meth:`canonical` (stored as /@config_canonical_sha256; asmpc-run compares it)."""
+        return hashlib.sha256(self.canonical_json.encode()).hexdigest()
 
     def control_set(self, levels=None) -> np.ndarray:
         """Ω_ε: the box grid of controls with ``levels`` values per axis (vertices included)."""
@@ -248,10 +403,12 @@ def _target(t: "_Reader", model, default_kind=None) -> TargetConfig:
     if kind == "pose":
         if model.invariance != "se2":
             raise t.error("kind", kind, "'ball' or 'none' for a model without heading")
-        target = TargetConfig(kind, position_tolerance_m=float(t.number("position_tolerance_m", low=0, low_open=True)),
-                              heading_tolerance_rad=float(t.number("heading_tolerance_rad", low=0, low_open=True)))
+        target = TargetConfig(kind, position_tolerance_m=float(t.number("position_tolerance_m", low=0, low_open=True,
+                                                                         high=MAX_WORLD_M, unit="m")),
+                              heading_tolerance_rad=float(t.number("heading_tolerance_rad", low=0, low_open=True,
+                                                                   high=2 * math.pi, unit="rad")))
     elif kind == "ball":
-        target = TargetConfig(kind, radius=float(t.number("radius", low=0)))
+        target = TargetConfig(kind, radius=float(t.number("radius", low=0, high=MAX_WORLD_M)))
     else:
         target = TargetConfig(kind)
     return target
@@ -261,19 +418,23 @@ def _multiple(a: float, b: float) -> bool:
     return abs(a / b - round(a / b)) < 1e-9 and round(a / b) >= 1
 
 
-def _constraints(v: "_Reader", n: int, target: TargetConfig):
+def _constraints(v: "_Reader", n: int, target: TargetConfig, limits):
     """[[value.obstacles]] (circles on axes 0, 1 in the target frame) and a state box."""
     from asmpc.models.constraints import Constraints
     raw = v.get("obstacles", [])
     if not isinstance(raw, list):
         raise v.error("obstacles", raw, "an array of tables [[value.obstacles]]")
+    if len(raw) > 1000:
+        raise v.error("obstacles", f"{len(raw)} obstacles", "at most 1000 compiled obstacles")
     obs = []
     for i, o in enumerate(raw):
         if not isinstance(o, dict):
             raise v.error(f"obstacles[{i}]", o, "a table with center = [x, y] and radius")
+        if n < 2:
+            raise v.error(f"obstacles[{i}]", o, "no obstacles for a model with fewer than 2 state axes")
         r = _Reader(o, v.source, v.key(f"obstacles[{i}]."))
-        c = r.vector("center", 2)
-        rad = r.number("radius", low=0, low_open=True)
+        c = r.vector("center", 2, low=-MAX_WORLD_M, high=MAX_WORLD_M)
+        rad = r.number("radius", low=0, low_open=True, high=MAX_WORLD_M, unit="m")
         r.check_unknown()
         if target.kind != "none" and math.hypot(*c) <= rad + (target.position_tolerance_m or target.radius):
             raise ConfigError(v.source, v.key(f"obstacles[{i}]"), o,
@@ -286,56 +447,222 @@ def _constraints(v: "_Reader", n: int, target: TargetConfig):
         raise v.error("state_lower" if lo is None else "state_upper", lo if lo is None else hi,
                       "both value.state_lower and value.state_upper, or neither")
     if lo is not None:
-        lo = v.vector("state_lower", n)
-        hi = v.vector("state_upper", n)
+        lo = v.vector("state_lower", n, low=-MAX_WORLD_M, high=MAX_WORLD_M)
+        hi = v.vector("state_upper", n, low=-MAX_WORLD_M, high=MAX_WORLD_M)
         if not all(h > l for l, h in zip(lo, hi)):
-            raise v.error("state_upper", hi, "each upper bound > its lower bound")
+            raise v.error("state_upper", hi, "each upper bound > its lower bound (value.state_lower)")
     if not obs and lo is None:
         return None
     return Constraints(tuple(obs), tuple(map(float, lo)) if lo else None, tuple(map(float, hi)) if hi else None)
 
 
+def _model(r: _Reader):
+    """[model]: a registered model the runtime can fly, with parameters in the model's ranges."""
+    m = r.table("model")
+    name = m.string("name", choices=sorted(MODELS))
+    cls = MODELS[name]
+    from asmpc.online.tables import SUPPORTED_INVARIANCE   # numpy + h5py: the runtime's own rule
+    if cls.invariance not in SUPPORTED_INVARIANCE:
+        flyable = sorted(k for k, c in MODELS.items() if c.invariance in SUPPORTED_INVARIANCE)
+        raise m.error("name", name,
+                      f"a model the runtime can fly ({', '.join(map(repr, flyable))}): the runtime steps only on "
+                      f"{'/'.join(SUPPORTED_INVARIANCE)}-invariant clouds and {name!r} has invariance "
+                      f"{cls.invariance!r}; it is a reference model for checking the DP from Python "
+                      f"(asmpc.offline.ValueProblem, asmpc.verification), not an asmpc-build target")
+    p = m.table("parameters", required=False)
+    defaults = {f.name: (_MISSING if f.default is MISSING else f.default) for f in fields(cls)}
+    params = {}
+    for k, rng in cls.parameter_ranges.items():
+        params[k] = p.number(k, defaults.get(k, _MISSING), low=rng.low, high=rng.high, low_open=rng.low_open,
+                             integer=rng.integer, unit=rng.unit)
+    p.check_unknown()
+    m.check_unknown()
+    try:
+        model = make_model(name, params)
+    except (TypeError, ValueError) as e:
+        raise m.error("parameters", p.data, f"parameters of model {name!r} that fit together: {e}") from None
+    return model
+
+
+def _dp_bytes(model, grid: GridSpec, n_controls: int, state_cost, dtype: str) -> int:
+    """Peak DP memory; the same formula as asmpc.offline.value.estimate_bytes (a test checks
+    they agree), computed here without importing JAX."""
+    cells, n = grid.size, grid.ndim
+    item = 8 if dtype == "float64" else 4
+    values = 8 * cells * item
+    inv = [a for a in getattr(model, "translation_axes", ()) if not grid.periodic[a] and state_cost[a] == 0.0]
+    if not inv:
+        stencils = n_controls * cells * (n + 1) * (4 + item) + n_controls * cells * item
+        work = n_controls * cells * (n + 1) * item + 4 * cells * (3 * n + 6) * 8
+        return int(stencils + work + values)
+    return int((n + 1) * cells * item * 2 + values + cells * 8)
+
+
+def _memory_limit(max_memory_gb: float) -> int:
+    try:
+        phys = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        phys = 1 << 62
+    return int(min(max_memory_gb * (1 << 30), 0.8 * phys))
+
+
+def estimate_work(cfg: "VehicleConfig") -> WorkEstimate:
+    """Sizes of a build of ``cfg``, from the config alone (nothing is allocated)."""
+    h, v = cfg.horizon, cfg.value
+    nu = int(np.prod(cfg.control_levels, dtype=object))
+    seq = nu ** h.segments
+    ref = int(np.prod(cfg.cloud.reference_levels, dtype=object)) ** h.segments
+    sub = h.substeps_per_segment
+    steps = (seq + ref) * h.segments * sub
+    n = len(cfg.model.state_names)
+    cloud_bytes = (seq + ref) * (h.segments * sub + 1) * (n + 1) * 8
+    cells = v.grid.size
+    dp = _dp_bytes(cfg.model, v.grid, nu, cfg.cost.state, v.dtype)
+    if v.horizon_s is not None:
+        dp += (int(round(v.horizon_s / h.delta_s)) + 1) * cells * 8
+    return WorkEstimate(controls=nu, sequences=seq, reference_sequences=ref, cloud_steps=steps,
+                        cloud_bytes=cloud_bytes, cells=cells, transitions=cells * nu,
+                        dp_rk4=cells * nu * v.substeps, dp_bytes=dp,
+                        memory_limit_bytes=_memory_limit(v.max_memory_gb), min_sweeps=_min_sweeps(cfg))
+
+
+def _min_sweeps(cfg) -> int:
+    """Sweeps before "reachable" can travel from the target to the grid's farthest node: each
+    sweep moves information at most rate_i x dt_s along axis i (first-exit problems only)."""
+    if cfg.target.kind == "none" or cfg.value.horizon_s is not None:
+        return 0
+    g = cfg.value.grid
+    rates = cfg.model.rate_bounds(g.lower, g.upper)
+    need = 0.0
+    for i in range(g.ndim):
+        extent = math.pi if g.periodic[i] else max(abs(g.lower[i]), abs(g.upper[i]))
+        if rates[i] > 0:
+            need = max(need, extent / (rates[i] * cfg.value.dt_s))
+    return int(math.ceil(need))
+
+
+def check_work(cfg: "VehicleConfig") -> WorkEstimate:
+    """Refuse a config whose build would exceed a cap, naming the key to change; returns the
+    estimate. Called by :func:`load_vehicle_config` and again by the compiler before any work."""
+    w = estimate_work(cfg)
+    src = cfg.source
+    levels = list(cfg.control_levels)
+    if w.controls > MAX_CONTROLS:
+        raise ConfigError(src, "controls.levels", levels,
+                          f"at most {MAX_CONTROLS} controls in Ω_ε (prod(levels) = {w.controls})")
+    if w.sequences > MAX_SEQUENCES:
+        raise ConfigError(src, "controls.levels", levels,
+                          f"fewer sequences: {w.controls}^{cfg.horizon.segments} (horizon.segments) = "
+                          f"{w.sequences} > {MAX_SEQUENCES:,}")
+    if w.reference_sequences > MAX_SEQUENCES:
+        raise ConfigError(src, "cloud.reference_levels", list(cfg.cloud.reference_levels),
+                          f"fewer reference sequences: {w.reference_sequences} > {MAX_SEQUENCES:,}")
+    if w.cloud_steps > MAX_CLOUD_STEPS:
+        raise ConfigError(src, "horizon.integration_step_s", cfg.horizon.integration_step_s,
+                          f"a coarser step or fewer sequences: the clouds need {w.cloud_steps:.3g} RK4 steps "
+                          f"> {MAX_CLOUD_STEPS:.3g}")
+    if w.cells > MAX_CELLS:
+        raise ConfigError(src, "value.points", list(cfg.value.grid.shape),
+                          f"at most {MAX_CELLS:.3g} grid nodes (got {w.cells:.3g})")
+    if w.transitions > MAX_TRANSITIONS:
+        raise ConfigError(src, "value.points", list(cfg.value.grid.shape),
+                          f"fewer grid nodes x controls: {w.cells} x {w.controls} = {w.transitions:.3g} "
+                          f"> {MAX_TRANSITIONS:.3g} (or fewer controls.levels)")
+    if w.dp_rk4 > MAX_DP_RK4:
+        raise ConfigError(src, "value.substeps", cfg.value.substeps,
+                          f"fewer substeps: grid nodes x controls x substeps = {w.dp_rk4:.3g} > {MAX_DP_RK4:.3g}")
+    if w.dp_bytes + w.cloud_bytes > w.memory_limit_bytes:
+        raise ConfigError(src, "value.points", list(cfg.value.grid.shape),
+                          f"a build that fits the memory allowed: about {(w.dp_bytes + w.cloud_bytes) / 2**30:.2f} GiB "
+                          f"(DP {w.dp_bytes / 2**30:.2f}, clouds {w.cloud_bytes / 2**30:.2f}) > "
+                          f"{w.memory_limit_bytes / 2**30:.2f} GiB (value.max_memory_gb or 80% of physical memory); "
+                          f"coarsen the grid or use fewer controls")
+    return w
+
+
+def _check_target_nodes(v: _Reader, grid: GridSpec, target: TargetConfig, constraints, model):
+    """The target set must contain a grid node that no compiled constraint blocks. Exact for
+    the product grid: containment is monotone in |x_i|, so the (at most 64) axis values nearest
+    the set's centre per axis are enumerated."""
+    if target.kind == "none":
+        return
+    from asmpc.numerics.se2 import wrap_angle
+    cand, capped = [], False
+    for i, a in enumerate(grid.axes()):
+        if target.kind == "pose" and i == 2:
+            d, tol = np.abs(wrap_angle(a)), target.heading_tolerance_rad
+        else:
+            d, tol = np.abs(a), (target.position_tolerance_m if target.kind == "pose" else target.radius)
+        order = np.argsort(d, kind="stable")
+        sel = order[d[order] <= tol + 1e-12]
+        capped |= len(sel) > 64
+        cand.append(a[sel[:64]])
+    if all(len(c) for c in cand):
+        nodes = np.stack([m.ravel() for m in np.meshgrid(*cand, indexing="ij")], axis=-1)
+        inside = np.asarray(target.contains(nodes))
+        if inside.any():
+            if constraints is not None and constraints.active and not capped:
+                if not (inside & ~np.asarray(constraints.violated(nodes))).any():
+                    raise v.error("obstacles", "(compiled obstacles / state bounds)",
+                                  "constraints that leave a grid node of the target set free (every node of "
+                                  "the target set is blocked by value.obstacles or value.state_lower/upper)")
+            return
+    spacing = ", ".join(f"{model.state_names[i]} {s:.3g}" for i, s in enumerate(grid.spacing))
+    key = "target.position_tolerance_m" if target.kind == "pose" else "target.radius"
+    raise ConfigError(v.source, "value.points", list(grid.shape),
+                      f"a grid with a node inside the target set (spacing {spacing}; none lies within the "
+                      f"target): refine value.points, shift value.lower/upper or widen {key}")
+
+
 def load_vehicle_config(path, text: str | None = None) -> VehicleConfig:
-    """Read and validate a vehicle config; raises :class:`ConfigError`."""
+    """Read and validate a vehicle config; raises :class:`ConfigError` (never anything else)."""
     source, text, data = _parse_toml(path, text)
     r = _Reader(data, source)
 
-    m = r.table("model")
-    name = m.string("name", choices=sorted(MODELS))
-    params = m.get("parameters", {})
-    if not isinstance(params, dict):
-        raise m.error("parameters", params, "a table of model parameters")
-    try:
-        model = make_model(name, params)
-    except TypeError as e:
-        raise m.error("parameters", params, f"parameters of model {name!r} ({e})") from None
-    except ValueError as e:
-        raise m.error("parameters", params, str(e)) from None
-    m.check_unknown()
+    model = _model(r)
     n = len(model.state_names)
     nu = len(model.control_names)
+    lo_u, hi_u = model.control_bounds()
 
     c = r.table("controls")
-    levels = tuple(c.vector("levels", nu, integer=True, low=1))
+    levels = tuple(c.vector("levels", nu, integer=True, low=1, high=MAX_CONTROLS))
+    for i in range(nu):
+        fixed = lo_u[i] == hi_u[i]
+        if levels[i] == 1 and not fixed:
+            raise c.error("levels", list(levels),
+                          f">= 2 values on axis {model.control_names[i]} (it spans {lo_u[i]:g}..{hi_u[i]:g} "
+                          f"{model.control_units[i]}; 1 value is allowed only for an axis fixed on purpose, "
+                          f"i.e. whose bounds are equal)")
+        if levels[i] > 1 and fixed:
+            raise c.error("levels", list(levels),
+                          f"1 value on axis {model.control_names[i]} (its bounds are equal: {lo_u[i]:g})")
     c.check_unknown()
 
     h = r.table("horizon")
-    horizon = HorizonConfig(
-        delta_s=float(h.number("delta_s", low=0, low_open=True)),
-        segments=int(h.number("segments", integer=True, low=1, high=8)),
-        integration_step_s=float(h.number("integration_step_s", low=0, low_open=True)))
+    delta = float(h.number("delta_s", low=0, low_open=True, high=1000.0, unit="s"))
+    segments = int(h.number("segments", integer=True, low=1, high=8))
+    step = float(h.number("integration_step_s", low=1e-4, high=MAX_TIME_S, unit="s"))
+    if step > delta / segments * (1 + 1e-9):
+        raise h.error("integration_step_s", step,
+                      f"a step <= one segment, horizon.delta_s / horizon.segments = {delta / segments:g} s")
+    horizon = HorizonConfig(delta, segments, step)
+    n_controls = int(np.prod(levels, dtype=object))
+    if n_controls > MAX_CONTROLS:
+        raise c.error("levels", list(levels), f"at most {MAX_CONTROLS} controls in Ω_ε (prod(levels) = {n_controls})")
+    if n_controls ** segments > MAX_SEQUENCES:
+        raise c.error("levels", list(levels), f"fewer sequences: {n_controls}^{segments} (horizon.segments) = "
+                                              f"{n_controls ** segments} > {MAX_SEQUENCES:,}")
+    if round(horizon.segment_s / step) > MAX_SUBSTEPS_PER_SEGMENT:
+        raise h.error("integration_step_s", step,
+                      f"at most {MAX_SUBSTEPS_PER_SEGMENT} RK4 steps per segment ({horizon.segment_s:g} s)")
     h.check_unknown()
-    n_seq = int(np.prod(levels)) ** horizon.segments
-    if n_seq > 2_000_000:
-        raise ConfigError(source, "controls.levels", list(levels),
-                          f"fewer sequences: {np.prod(levels)}^{horizon.segments} = {n_seq} > 2,000,000")
 
     k = r.table("cost")
     cost = QuadraticRunningCost(
-        time=float(k.number("time", 1.0, low=0)),
-        state=tuple(float(x) for x in k.vector("state", n, [0.0] * n, low=0)),
-        control=tuple(float(x) for x in k.vector("control", nu, [0.0] * nu, low=0)))
-    terminal = tuple(float(x) for x in k.vector("terminal", n, [0.0] * n, low=0))
+        time=float(k.number("time", 1.0, low=0, high=MAX_WEIGHT)),
+        state=tuple(float(x) for x in k.vector("state", n, [0.0] * n, low=0, high=MAX_WEIGHT)),
+        control=tuple(float(x) for x in k.vector("control", nu, [0.0] * nu, low=0, high=MAX_WEIGHT)))
+    terminal = tuple(float(x) for x in k.vector("terminal", n, [0.0] * n, low=0, high=MAX_WEIGHT))
     k.check_unknown()
     if model.invariance == "se2" and cost.depends_on_state:
         raise ConfigError(source, "cost.state", list(cost.state),
@@ -344,47 +671,81 @@ def load_vehicle_config(path, text: str | None = None) -> VehicleConfig:
     tt = r.table("target")
     target = _target(tt, model)
     tt.check_unknown()
+    if target.kind != "none" and cost.time == 0.0 and not any(cost.control) and not cost.depends_on_state:
+        raise ConfigError(source, "cost.time", cost.time,
+                          "a running cost > 0 (cost.time, cost.control or cost.state): with a zero cost every "
+                          "path is free and V = 0 everywhere")
 
     v = r.table("value")
+    limits = model.state_limits()
     lower = v.vector("lower", n)
     upper = v.vector("upper", n)
-    shape = v.vector("points", n, integer=True, low=2)
+    for name, vec in (("lower", lower), ("upper", upper)):
+        for i in range(n):
+            lo_i, hi_i = limits[i]
+            if not lo_i <= vec[i] <= hi_i:
+                raise v.error(name, vec, f"axis {model.state_names[i]} within the model's range "
+                                         f"[{lo_i:g}, {hi_i:g}] {model.state_units[i]}")
+    shape = v.vector("points", n, integer=True, low=2, high=100_000)
     periodic = v.bools("periodic", n, [i in model.heading_axes for i in range(n)])
     for i in range(n):
         if not upper[i] > lower[i]:
             raise v.error("upper", upper, f"each upper bound > its lower bound (axis {model.state_names[i]})")
+    for i in range(n):
+        if periodic[i] and i not in model.heading_axes:
+            raise v.error("periodic", periodic, f"periodic only on heading axes ({model.state_names[i]} is not one)")
     for i in model.heading_axes:
         if periodic[i] and not math.isclose(upper[i] - lower[i], 2 * math.pi, rel_tol=1e-6):
             raise v.error("upper", upper, f"heading axis {model.state_names[i]} spanning 2π (periodic)")
     grid = GridSpec(tuple(map(float, lower)), tuple(map(float, upper)), tuple(shape), tuple(periodic))
+    dt = float(v.number("dt_s", low=0, low_open=True, high=1000.0, unit="s"))
+    rates = model.rate_bounds(grid.lower, grid.upper)
+    for i in range(n):
+        if periodic[i]:
+            continue
+        half = 0.5 * (upper[i] - lower[i])
+        if rates[i] * dt > half:
+            raise v.error("dt_s", dt,
+                          f"a DP step that stays inside the grid: in {dt:g} s axis {model.state_names[i]} moves up "
+                          f"to {rates[i] * dt:.3g} {model.state_units[i]}, more than half the grid's extent "
+                          f"({half:.3g}); a step <= {half / rates[i]:.3g} s")
+    substeps = int(v.number("substeps", 2, integer=True, low=1, high=MAX_DP_SUBSTEPS))
+    max_it = int(v.number("max_iterations", 1000, integer=True, low=1, high=MAX_ITERATIONS))
     value = ValueConfig(
-        grid=grid,
-        dt_s=float(v.number("dt_s", low=0, low_open=True)),
-        substeps=int(v.number("substeps", 2, integer=True, low=1)),
-        max_iterations=int(v.number("max_iterations", 1000, integer=True, low=1)),
-        tolerance=float(v.number("tolerance", 1e-6, low=0, low_open=True)),
-        v_max=float(v.number("v_max", 1000.0, low=0, low_open=True)),
+        grid=grid, dt_s=dt, substeps=substeps, max_iterations=max_it,
+        tolerance=float(v.number("tolerance", 1e-6, low=0, low_open=True, high=1e6)),
+        v_max=float(v.number("v_max", 1000.0, low=0, low_open=True, high=1e12)),
         dtype=v.string("dtype", "float64", choices=("float64", "float32")),
-        max_memory_gb=float(v.number("max_memory_gb", 8.0, low=0, low_open=True)),
-        constraints=_constraints(v, n, target),
-        horizon_s=None)
+        max_memory_gb=float(v.number("max_memory_gb", 8.0, low=0, low_open=True, high=1e5, unit="GiB")),
+        constraints=_constraints(v, n, target, limits),
+        horizon_s=None,
+        allow_unconverged=v.boolean("allow_unconverged", False))
     hz = v.get("horizon_s", None)
     if hz is not None:
-        hz = float(v.number("horizon_s", low=0, low_open=True))
+        hz = float(v.number("horizon_s", low=0, low_open=True, high=MAX_TIME_S, unit="s"))
         if not _multiple(hz, horizon.delta_s):
             raise v.error("horizon_s", hz, f"a multiple of horizon.delta_s ({horizon.delta_s} s)")
         if not _multiple(horizon.delta_s, value.dt_s):
             raise v.error("dt_s", value.dt_s, f"a divisor of horizon.delta_s ({horizon.delta_s} s) for a finite horizon")
+        if hz / dt > MAX_ITERATIONS:
+            raise v.error("horizon_s", hz, f"at most {MAX_ITERATIONS} DP steps of value.dt_s = {dt:g} s")
         value = ValueConfig(**{**value.__dict__, "horizon_s": hz})
     if hz is None and target.kind == "none" and any(terminal):
         raise k.error("terminal", list(terminal), "zeros unless value.horizon_s sets a finite horizon")
     v.check_unknown()
+    _check_target_nodes(v, grid, target, value.constraints, model)
 
     cl = r.table("cloud", required=False)
-    res = cl.vector("merge_resolution", n, [0.05] * n, low=0)
-    ref = cl.vector("reference_levels", nu, [2 * x - 1 if x > 1 else 1 for x in levels], integer=True, low=1)
+    res = cl.vector("merge_resolution", n, [0.05] * n, low=0, high=MAX_WORLD_M)
+    ref = cl.vector("reference_levels", nu, [2 * x - 1 if x > 1 else 1 for x in levels], integer=True, low=1,
+                    high=MAX_CONTROLS)
+    for i in range(nu):
+        if ref[i] < levels[i] or (ref[i] > 1 and lo_u[i] == hi_u[i]):
+            raise cl.error("reference_levels", ref,
+                           f"at least controls.levels {list(levels)} per axis (a denser Ω_ε), "
+                           f"and 1 on an axis whose bounds are equal")
     cloud = CloudConfig(tuple(map(float, res)), tuple(ref),
-                        float(cl.number("heading_scale_m", 1.0, low=0)))
+                        float(cl.number("heading_scale_m", 1.0, low=0, high=MAX_WORLD_M)))
     cl.check_unknown()
 
     backward = None
@@ -393,23 +754,29 @@ def load_vehicle_config(path, text: str | None = None) -> VehicleConfig:
         bt = _target(b, model, "pose" if model.invariance == "se2" else "ball")
         if bt.kind == "none":
             raise b.error("kind", "none", "'pose' or 'ball': the set C to reach")
-        backward = BackwardConfig(bt, float(b.number("horizon_s", low=0, low_open=True)))
+        backward = BackwardConfig(bt, float(b.number("horizon_s", low=0, low_open=True, high=MAX_TIME_S, unit="s")))
         b.check_unknown()
 
     rt = r.table("runtime", required=False)
-    lo, hi = model.control_bounds()
-    default_fb = [0.0 if lo[i] <= 0.0 <= hi[i] else float(lo[i]) for i in range(nu)]
+    default_fb = [0.0 if lo_u[i] <= 0.0 <= hi_u[i] else float(lo_u[i]) for i in range(nu)]
     fb = rt.vector("fallback_control", nu, default_fb)
     for i in range(nu):
-        if not lo[i] - 1e-12 <= fb[i] <= hi[i] + 1e-12:
-            raise rt.error("fallback_control", fb, f"controls inside the bounds {lo.tolist()} .. {hi.tolist()}")
-    runtime = RuntimeConfig(float(rt.number("budget_us", 2000.0, low=0, low_open=True)),
-                            int(rt.number("chunk_size", 4096, integer=True, low=1)), tuple(map(float, fb)),
-                            float(rt.number("obstacle_margin_m", 0.5, low=0)))
+        if not lo_u[i] - 1e-12 <= fb[i] <= hi_u[i] + 1e-12:
+            raise rt.error("fallback_control", fb, f"controls inside the bounds {lo_u.tolist()} .. {hi_u.tolist()}")
+    runtime = RuntimeConfig(float(rt.number("budget_us", 2000.0, low=0, low_open=True, high=1e7, unit="µs")),
+                            int(rt.number("chunk_size", 4096, integer=True, low=1, high=10_000_000)),
+                            tuple(map(float, fb)),
+                            float(rt.number("obstacle_margin_m", 0.5, low=0, high=MAX_WORLD_M, unit="m")))
     rt.check_unknown()
     r.check_unknown()
-    return VehicleConfig(source, text, model, levels, horizon, cost, target, value, cloud, runtime,
-                         terminal, backward)
+    cfg = VehicleConfig(source, text, model, levels, horizon, cost, target, value, cloud, runtime,
+                        terminal, backward)
+    w = check_work(cfg)
+    if max_it < w.min_sweeps:
+        raise v.error("max_iterations", max_it,
+                      f">= {w.min_sweeps}: each sweep moves 'reachable' at most rate x value.dt_s along an axis, "
+                      f"so {max_it} sweeps cannot reach the grid's far side; raise it or raise value.dt_s")
+    return cfg
 
 
 @dataclass(frozen=True)
@@ -441,37 +808,50 @@ class ScenarioConfig:
     name: str = ""
 
 
-def load_scenario_config(path, n_states: int = 3, text: str | None = None) -> ScenarioConfig:
-    """Read and validate a scenario (mission) config; raises :class:`ConfigError`."""
+def load_scenario_config(path, n_states: int = 3, text: str | None = None, *,
+                         segment_s: float | None = None) -> ScenarioConfig:
+    """Read and validate a scenario (mission) config; raises :class:`ConfigError`.
+
+    ``segment_s`` (the vehicle config's Δ / segments), when given, bounds ``mission.sim_dt_s``.
+    A top-level ``[campaign]`` table is accepted here and parsed by :mod:`asmpc.campaign`.
+    """
     source, text, data = _parse_toml(path, text)
     r = _Reader(data, source)
+    r.used.add("campaign")          # parsed by asmpc.campaign (Monte-Carlo options)
     s = r.table("mission")
     name = s.string("name", Path(source).stem)
-    start = s.vector("start", n_states)
-    target = s.vector("target", n_states)
-    tol_p = s.number("position_tolerance_m", low=0, low_open=True)
-    tol_h = s.number("heading_tolerance_rad", low=0, low_open=True)
-    limit = s.number("time_limit_s", low=0, low_open=True)
-    dt = s.number("sim_dt_s", 0.01, low=0, low_open=True)
+    start = s.vector("start", n_states, low=-MAX_WORLD_M, high=MAX_WORLD_M)
+    target = s.vector("target", n_states, low=-MAX_WORLD_M, high=MAX_WORLD_M)
+    tol_p = s.number("position_tolerance_m", low=0, low_open=True, high=MAX_WORLD_M, unit="m")
+    tol_h = s.number("heading_tolerance_rad", low=0, low_open=True, high=2 * math.pi, unit="rad")
+    limit = s.number("time_limit_s", low=0, low_open=True, high=MAX_TIME_S, unit="s")
+    dt = s.number("sim_dt_s", 0.01, low=1e-5, high=10.0, unit="s")
+    if segment_s is not None and dt > segment_s * (1 + 1e-9):
+        raise s.error("sim_dt_s", dt, f"a plant step <= one control segment of the vehicle config "
+                                      f"(horizon.delta_s / horizon.segments = {segment_s:g} s)")
+    if limit / dt > 1e8:
+        raise s.error("time_limit_s", limit, f"at most 1e8 plant steps of mission.sim_dt_s = {dt:g} s")
     s.check_unknown()
     obstacles = []
     raw = r.get("obstacles", [])
     if not isinstance(raw, list):
         raise r.error("obstacles", raw, "an array of tables [[obstacles]]")
+    if len(raw) > 10_000:
+        raise r.error("obstacles", f"{len(raw)} obstacles", "at most 10000 obstacles")
     for i, o in enumerate(raw):
         if not isinstance(o, dict):
             raise r.error(f"obstacles[{i}]", o, "a table with center = [x, y] and radius")
         orr = _Reader(o, source, f"obstacles[{i}].")
-        cxy = orr.vector("center", 2)
-        rad = orr.number("radius", low=0, low_open=True)
+        cxy = orr.vector("center", 2, low=-MAX_WORLD_M, high=MAX_WORLD_M)
+        rad = orr.number("radius", low=0, low_open=True, high=MAX_WORLD_M, unit="m")
         orr.check_unknown()
         obstacles.append(Obstacle(float(cxy[0]), float(cxy[1]), float(rad)))
     noise = None
     if "noise" in data:
         nz = r.table("noise")
-        noise = NoiseConfig(tuple(map(float, nz.vector("process_std", n_states, [0.0] * n_states, low=0))),
-                            tuple(map(float, nz.vector("sensor_std", n_states, [0.0] * n_states, low=0))),
-                            int(nz.number("seed", 0, integer=True, low=0)))
+        noise = NoiseConfig(tuple(map(float, nz.vector("process_std", n_states, [0.0] * n_states, low=0, high=1e3))),
+                            tuple(map(float, nz.vector("sensor_std", n_states, [0.0] * n_states, low=0, high=1e3))),
+                            int(nz.number("seed", 0, integer=True, low=0, high=2**63 - 1)))
         nz.check_unknown()
     r.check_unknown()
     return ScenarioConfig(source, tuple(map(float, start)), tuple(map(float, target)), float(tol_p),

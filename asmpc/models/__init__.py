@@ -5,7 +5,7 @@ units of states and controls, control bounds, and its invariance (what the runti
 transform the stored cloud by). ``make_model(name, parameters)`` builds one from a config.
 """
 
-from asmpc.models.base import Model, QuadraticRunningCost
+from asmpc.models.base import Model, ParameterRange, QuadraticRunningCost
 from asmpc.models.unicycle import Unicycle
 from asmpc.models.integrators import SingleIntegrator, DoubleIntegrator
 
@@ -13,10 +13,19 @@ MODELS = {m.name: m for m in (Unicycle, SingleIntegrator, DoubleIntegrator)}
 
 
 def make_model(name: str, parameters: dict) -> Model:
-    """Instantiate a registered model; raises KeyError/TypeError/ValueError on bad input."""
+    """Instantiate a registered model; raises KeyError/TypeError/ValueError on bad input.
+
+    Each model class declares ``parameter_ranges`` (name -> :class:`ParameterRange`) and
+    checks them in ``__post_init__``; asmpc.config checks the same ranges first, with the
+    config's file and dotted key in the message.
+    """
     cls = MODELS[name]
+    unknown = sorted(set(parameters) - set(cls.parameter_ranges))
+    if unknown:
+        raise TypeError(f"model {name!r} has no parameter {unknown[0]!r} "
+                        f"(its parameters: {', '.join(cls.parameter_ranges)})")
     return cls(**parameters)
 
 
-__all__ = ["Model", "QuadraticRunningCost", "Unicycle", "SingleIntegrator", "DoubleIntegrator",
+__all__ = ["Model", "ParameterRange", "QuadraticRunningCost", "Unicycle", "SingleIntegrator", "DoubleIntegrator",
            "MODELS", "make_model"]

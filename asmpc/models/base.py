@@ -8,6 +8,31 @@ from typing import ClassVar, Protocol
 import numpy as np
 
 
+@dataclass(frozen=True)
+class ParameterRange:
+    """The physical range a model declares for one of its parameters (checked at config time).
+
+    ``low``/``high`` bound the value (``low_open``: strictly above ``low``); ``integer``:
+    the value must be an integer; ``unit`` and ``meaning`` are shown in error messages.
+    """
+
+    low: float
+    high: float
+    unit: str = ""
+    meaning: str = ""
+    low_open: bool = False
+    integer: bool = False
+
+    def describe(self) -> str:
+        kind = "an integer" if self.integer else "a number"
+        lo = f"{'>' if self.low_open else '>='} {self.low:g}"
+        unit = f" {self.unit}" if self.unit else ""
+        return f"{kind} {lo} and <= {self.high:g}{unit}"
+
+    def admits(self, v) -> bool:
+        return (v > self.low if self.low_open else v >= self.low) and v <= self.high
+
+
 class Model(Protocol):
     """What the compiler, simulator and runtime need to know about a vehicle model."""
 
@@ -23,8 +48,13 @@ class Model(Protocol):
     #: state axes f does not depend on (translation invariance); the DP exploits them
     translation_axes: ClassVar[tuple[int, ...]]
 
+    #: parameter name -> its physical range (config-time validation, asmpc.config)
+    parameter_ranges: ClassVar[dict[str, ParameterRange]]
+
     def f(self, x, u, xp=np): ...
     def control_bounds(self) -> tuple[np.ndarray, np.ndarray]: ...
+    def state_limits(self) -> tuple[tuple[float, float], ...]: ...
+    def rate_bounds(self, lower, upper) -> np.ndarray: ...
     def lipschitz_x(self) -> float: ...
     def parameters(self) -> dict: ...
 

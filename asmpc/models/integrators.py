@@ -7,10 +7,23 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, asdict
 from typing import ClassVar
 
 import numpy as np
+
+from asmpc.models.base import ParameterRange
+
+_MAX_RANGE = 1.0e5     # the largest extent a value grid may span per axis (m, m/s)
+
+
+def _check(model):
+    for k, r in model.parameter_ranges.items():
+        v = getattr(model, k)
+        ok_type = isinstance(v, int) if r.integer else isinstance(v, (int, float))
+        if isinstance(v, bool) or not ok_type or not math.isfinite(v) or not r.admits(v):
+            raise ValueError(f"{k} = {v!r}: expected {r.describe()}")
 
 
 @dataclass(frozen=True)
@@ -21,6 +34,19 @@ class SingleIntegrator:
     name: ClassVar[str] = "single_integrator"
     invariance: ClassVar[str] = "translation"
     heading_axes: ClassVar[tuple[int, ...]] = ()
+    parameter_ranges: ClassVar[dict[str, ParameterRange]] = {
+        "dim": ParameterRange(1, 8, "", "number of axes", integer=True),
+        "max_speed_mps": ParameterRange(0.0, 50.0, "m/s", "|velocity| bound per axis", low_open=True),
+    }
+
+    def __post_init__(self):
+        _check(self)
+
+    def state_limits(self):
+        return ((-_MAX_RANGE, _MAX_RANGE),) * self.dim
+
+    def rate_bounds(self, lower, upper):
+        return np.full(self.dim, float(self.max_speed_mps))
 
     @property
     def translation_axes(self):
@@ -68,6 +94,19 @@ class DoubleIntegrator:
     invariance: ClassVar[str] = "none"
     heading_axes: ClassVar[tuple[int, ...]] = ()
     translation_axes: ClassVar[tuple[int, ...]] = (0,)
+    parameter_ranges: ClassVar[dict[str, ParameterRange]] = {
+        "max_accel_mps2": ParameterRange(0.0, 100.0, "m/s^2", "|acceleration| bound", low_open=True),
+    }
+
+    def __post_init__(self):
+        _check(self)
+
+    def state_limits(self):
+        return ((-_MAX_RANGE, _MAX_RANGE), (-100.0, 100.0))
+
+    def rate_bounds(self, lower, upper):
+        """|p'| = |v| <= the grid's largest |v|; |v'| <= max_accel."""
+        return np.array([max(abs(lower[1]), abs(upper[1])), float(self.max_accel_mps2)])
 
     def f(self, x, u, xp=np):
         return xp.stack([x[..., 1], u[..., 0] + 0.0 * x[..., 0]], axis=-1)

@@ -9,10 +9,16 @@ differ by a fixed rotation of the plane and give the same problem.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, asdict
 from typing import ClassVar
 
 import numpy as np
+
+from asmpc.models.base import ParameterRange
+
+#: the largest mission area a value grid may span [m] (a grid is over the pose relative to the target)
+MAX_RANGE_M = 1.0e5
 
 
 @dataclass(frozen=True)
@@ -30,12 +36,21 @@ class Unicycle:
     heading_axes: ClassVar[tuple[int, ...]] = (2,)
     #: f does not depend on these state axes (the DP's shift fast path uses it)
     translation_axes: ClassVar[tuple[int, ...]] = (0, 1)
+    #: physical ranges of the parameters (an AUV: tens of m/s at most, a few rad/s of turn)
+    parameter_ranges: ClassVar[dict[str, ParameterRange]] = {
+        "min_speed_mps": ParameterRange(0.0, 50.0, "m/s", "α, the slowest forward speed"),
+        "max_speed_mps": ParameterRange(0.0, 50.0, "m/s", "the fastest forward speed", low_open=True),
+        "max_turn_rate_radps": ParameterRange(0.0, 10.0, "rad/s", "|turn rate| bound", low_open=True),
+    }
 
     def __post_init__(self):
-        if not (0.0 <= self.min_speed_mps <= self.max_speed_mps and self.max_speed_mps > 0):
-            raise ValueError("need 0 <= min_speed_mps <= max_speed_mps and max_speed_mps > 0")
-        if not self.max_turn_rate_radps > 0:
-            raise ValueError("max_turn_rate_radps must be > 0")
+        for k, r in self.parameter_ranges.items():
+            v = getattr(self, k)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not r.admits(v):
+                raise ValueError(f"{k} = {v!r}: expected {r.describe()}")
+        if not self.min_speed_mps <= self.max_speed_mps:
+            raise ValueError(f"min_speed_mps = {self.min_speed_mps!r}: expected <= max_speed_mps "
+                             f"({self.max_speed_mps!r})")
 
     def f(self, x, u, xp=np):
         th = x[..., 2]
@@ -45,6 +60,15 @@ class Unicycle:
     def control_bounds(self):
         return (np.array([-self.max_turn_rate_radps, self.min_speed_mps]),
                 np.array([self.max_turn_rate_radps, self.max_speed_mps]))
+
+    def state_limits(self):
+        """Where a value grid's bounds may lie: ±100 km of position, ±2π of heading."""
+        return ((-MAX_RANGE_M, MAX_RANGE_M), (-MAX_RANGE_M, MAX_RANGE_M), (-2 * math.pi, 2 * math.pi))
+
+    def rate_bounds(self, lower, upper):
+        """max |dx_i/dt| over any state and the control bounds: speed, speed, turn rate."""
+        v = max(abs(self.min_speed_mps), abs(self.max_speed_mps))
+        return np.array([v, v, self.max_turn_rate_radps])
 
     def lipschitz_x(self) -> float:
         """Lipschitz constant of f in x (Euclidean): |∂f/∂theta| = w <= max speed."""
