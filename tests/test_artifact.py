@@ -8,7 +8,7 @@ import h5py
 import numpy as np
 import pytest
 
-from asmpc.artifacts_schema import DATASETS, SCHEMA_VERSION, ArtifactError, read_artifact
+from asmpc.artifacts_schema import DATASETS, SCHEMA_VERSION, ArtifactError, read_artifact, seal_file
 from asmpc.online import load_tables
 from tests.conftest import EXAMPLES
 
@@ -49,6 +49,10 @@ def test_one_flipped_byte_in_a_dataset_is_refused(small_build, tmp_path):
         fh.write(bytes([b[0] ^ 0x01]))
     with pytest.raises(ArtifactError) as e:
         load_tables(dst)
+    assert e.value.check == "file_digest" and str(dst) in str(e.value)     # hashlib, before HDF5
+    seal_file(dst)                      # re-sealed (no secret needed): the dataset's own digest still refuses
+    with pytest.raises(ArtifactError) as e:
+        load_tables(dst)
     assert e.value.check == "digest" and "/value/V" in str(e.value) and str(dst) in str(e.value)
 
 
@@ -58,13 +62,14 @@ def test_truncated_file_is_refused(small_build, tmp_path):
     dst.write_bytes(data[: len(data) // 2])
     with pytest.raises(ArtifactError) as e:
         load_tables(dst)
-    assert e.value.check in ("readable", "digest") and str(dst) in str(e.value)
+    assert e.value.check == "file_digest" and "truncated" in str(e.value) and str(dst) in str(e.value)
 
 
 def test_wrong_schema_version_is_refused(small_build, tmp_path):
     dst = _copy(small_build.path, tmp_path)
     with h5py.File(dst, "r+") as f:
         f.attrs["schema_version"] = SCHEMA_VERSION + 1
+    seal_file(dst)
     with pytest.raises(ArtifactError, match="schema_version is 2; this runtime reads version 1") as e:
         load_tables(dst)
     assert e.value.check == "schema_version"
@@ -74,6 +79,7 @@ def test_tampered_attribute_is_refused(small_build, tmp_path):
     dst = _copy(small_build.path, tmp_path)
     with h5py.File(dst, "r+") as f:
         f["/value"].attrs["dt_s"] = 0.5
+    seal_file(dst)
     with pytest.raises(ArtifactError, match="attributes do not match"):
         read_artifact(dst)
 
@@ -83,7 +89,7 @@ def test_missing_file_and_non_hdf5_are_refused(tmp_path):
         load_tables(tmp_path / "nope.h5")
     junk = tmp_path / "junk.h5"
     junk.write_text("not hdf5")
-    with pytest.raises(ArtifactError, match="not a readable HDF5"):
+    with pytest.raises(ArtifactError, match="seal header"):
         load_tables(junk)
 
 

@@ -1,17 +1,48 @@
-"""Atomic, digest-checked reading and writing of asmpc artifacts (HDF5 via h5py)."""
+"""Atomic, sealed and digest-checked reading and writing of asmpc artifacts (HDF5 via h5py).
+
+Reading verifies in layers (docs/artifact_schema.md, "Checks, in order"):
+
+1. the file itself, with ``os.stat`` and no HDF5: it exists, is a regular file (a FIFO never
+   blocks the loader), is under the size cap; it is read once into memory;
+2. the seal in the HDF5 user block, with hashlib only (``seal.py``): header, optional
+   Ed25519 signature against trusted keys, SHA-256 of every byte after the header. A file
+   that fails here never reaches libhdf5;
+3. the HDF5 structure, before any dataset is read: hard links only, no virtual datasets,
+   no external storage, no filters, contiguous or compact storage that holds exactly the
+   declared bytes inside the file, plain numeric types, bounded attributes;
+4. the schema: format, schema_version, required groups/attributes/datasets, every shape
+   against the symbols of the layout (n, m, grid, K, N, S);
+5. the content: every dataset against its SHA-256, the attribute digest, the config digest.
+
+The bytes HDF5 parses are the bytes that were hashed (the in-memory copy), so a file
+changed after the check cannot slip unverified metadata into the parser.
+"""
 
 from __future__ import annotations
 
 import hashlib
+import io as _io
 import json
+import math
 import os
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import h5py
 import numpy as np
 
-from asmpc.artifacts_schema.layout import ATTRIBUTES, DATASETS, FORMAT, OPTIONAL_DATASETS, SCHEMA_VERSION
+from asmpc.artifacts_schema import seal as _seal
+from asmpc.artifacts_schema.layout import (ATTRIBUTES, DATASETS, FORMAT, OPTIONAL_DATASETS, SCHEMA_VERSION,
+                                           LayoutProblem, check_shapes)
+
+#: largest artifact read (bytes); ``ASMPC_MAX_ARTIFACT_BYTES`` overrides it
+DEFAULT_MAX_BYTES = 4 << 30
+MAX_OBJECTS = 256          # groups + datasets in one file (the writer makes about 20)
+MAX_DEPTH = 8
+MAX_ATTRIBUTES = 256       # per object
+MAX_ATTRIBUTE_BYTES = 1 << 20
+MAX_RANK = 8
 
 
 class ArtifactError(Exception):
@@ -45,6 +76,10 @@ def _plain(v):
     return v
 
 
+def _digest_items(items: dict) -> str:
+    return hashlib.sha256(json.dumps(items, sort_keys=True, default=str).encode()).hexdigest()
+
+
 def _attributes_digest(f: h5py.File) -> str:
     items = {}
 
@@ -55,21 +90,77 @@ def _attributes_digest(f: h5py.File) -> str:
             items[f"{name}@{k}"] = _plain(v)
     visit("/", f)
     f.visititems(lambda n, o: visit("/" + n, o))
-    return hashlib.sha256(json.dumps(items, sort_keys=True, default=str).encode()).hexdigest()
+    return _digest_items(items)
 
 
-def write_artifact(path, datasets: dict, attrs: dict) -> str:
-    """Write ``datasets`` {path: array} and ``attrs`` {group: {name: value}} atomically.
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True               # alive, another user's
+    except OSError:
+        return True
+    return True
 
-    The file is written to a temporary name in the same folder, flushed, fsynced and then
-    renamed over ``path``, so an interrupted build never leaves a half-written artifact.
-    Returns the SHA-256 of the finished file.
+
+def remove_stale_temporaries(path) -> list[Path]:
+    """Remove ``.NAME.tmp-PID`` files next to ``path`` left by builds whose PID is dead."""
+    path = Path(path)
+    removed = []
+    prefix = f".{path.name}.tmp-"
+    try:
+        entries = list(path.parent.iterdir())
+    except OSError:
+        return removed
+    for p in entries:
+        if not p.name.startswith(prefix):
+            continue
+        pid = p.name[len(prefix):]
+        if not pid.isdigit() or int(pid) == os.getpid() or _pid_alive(int(pid)):
+            continue
+        try:
+            if p.is_file() and not p.is_symlink():
+                p.unlink()
+                removed.append(p)
+        except OSError:
+            pass
+    return removed
+
+
+def check_writable(path) -> None:
+    """Raise OSError unless ``path`` can be written atomically (its folder takes a new file).
+
+    A probe file is created and removed in the folder (permission bits alone say nothing
+    for root or on read-only mounts). ``path`` itself may not be a folder or a non-regular file.
+    """
+    path = Path(path)
+    if path.exists() and not path.is_file():
+        raise IsADirectoryError(21, "is a directory or not a regular file", str(path)) if path.is_dir() else \
+            OSError(22, "exists and is not a regular file", str(path))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    probe = path.with_name(f".{path.name}.probe-{os.getpid()}")
+    fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    os.close(fd)
+    probe.unlink()
+
+
+def write_artifact(path, datasets: dict, attrs: dict, *, signing_key=None, verify=None) -> str:
+    """Write ``datasets`` {path: array} and ``attrs`` {group: {name: value}} atomically, sealed.
+
+    The file is written to a temporary name in the same folder (stale ones of dead builds
+    are removed first) with a 512-byte user block, sealed (SHA-256 of the payload, signed
+    with ``signing_key`` when given), fsynced, passed to ``verify(tmp_path)`` when given, and
+    only then renamed over ``path``: an interrupted or refused build leaves the previous
+    file in place. Returns the SHA-256 of the finished file.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(path)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
-        with h5py.File(tmp, "w") as f:
+        with h5py.File(tmp, "w", userblock_size=_seal.HEADER_BYTES) as f:
             for group, a in attrs.items():
                 g = f.require_group(group) if group != "/" else f
                 for k, v in a.items():
@@ -83,12 +174,25 @@ def write_artifact(path, datasets: dict, attrs: dict) -> str:
             f.attrs["schema_version"] = SCHEMA_VERSION
             f.attrs["attributes_sha256"] = _attributes_digest(f)
             f.flush()
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
+        _seal.seal_file(tmp, signing_key)       # fsyncs
+        if verify is not None:
+            try:
+                verify(tmp)
+            except ArtifactError as e:
+                raise ArtifactError(path, e.check, f"the build's own output was refused ({e.detail}); "
+                                                   f"{path} is left as it was") from None
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+    try:
+        dfd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(dfd)
+        finally:
+            os.close(dfd)
+    except OSError:
+        pass
     return file_sha256(path)
 
 
@@ -107,6 +211,7 @@ class Artifact:
     sha256: str
     datasets: dict = field(repr=False)
     attrs: dict = field(repr=False)
+    signed_by: str | None = None        # key id (hex) when verified against trusted keys
 
     def attr(self, group: str, name: str):
         return self.attrs[group][name]
@@ -115,70 +220,272 @@ class Artifact:
         return json.loads(self.attrs[group][name])
 
 
-def read_artifact(path) -> Artifact:
-    """Open, verify and load an artifact; raises :class:`ArtifactError` naming the check.
+class _Memory(_io.RawIOBase):
+    """A read-only file over verified bytes, for h5py's ``fileobj`` driver (no copy)."""
 
-    Checks, in order: the file exists and is HDF5 (not truncated); format and
-    schema_version; every required group attribute and dataset is present; every dataset
-    matches its SHA-256; the attribute digest; config_sha256 against config_toml.
+    def __init__(self, buf):
+        self._m = memoryview(buf).toreadonly()
+        self._p = 0
+
+    def readable(self):
+        return True
+
+    def seekable(self):
+        return True
+
+    def seek(self, off, whence=0):
+        base = {0: 0, 1: self._p, 2: len(self._m)}[whence]
+        self._p = max(0, base + off)
+        return self._p
+
+    def tell(self):
+        return self._p
+
+    def readinto(self, b):
+        n = max(0, min(len(b), len(self._m) - self._p))
+        b[:n] = self._m[self._p:self._p + n]
+        self._p += n
+        return n
+
+
+def _max_bytes(max_bytes):
+    if max_bytes is not None:
+        return int(max_bytes)
+    try:
+        return int(os.environ.get("ASMPC_MAX_ARTIFACT_BYTES", DEFAULT_MAX_BYTES))
+    except ValueError:
+        return DEFAULT_MAX_BYTES
+
+
+def _kind(mode) -> str:
+    for test, name in ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"),
+                       (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device")):
+        if test(mode):
+            return name
+    return "not a regular file"
+
+
+def read_file_bytes(path, max_bytes=None) -> bytearray:
+    """The whole file, read once, after ``os.stat`` says it is a regular file under the cap."""
+    cap = _max_bytes(max_bytes)
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise ArtifactError(path, "exists", "no such file") from None
+    except OSError as e:
+        raise ArtifactError(path, "exists", f"cannot stat: {e.strerror or e}") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise ArtifactError(path, "regular", f"{_kind(st.st_mode)}, not a regular file")
+    try:
+        # O_NONBLOCK: should the path be swapped for a FIFO after the stat, open does not block
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
+    except OSError as e:
+        raise ArtifactError(path, "readable", f"cannot open: {e.strerror or e}") from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise ArtifactError(path, "regular", f"{_kind(st.st_mode)}, not a regular file")
+        size = st.st_size
+        if size > cap:
+            raise ArtifactError(path, "size", f"{size} bytes, over the {cap}-byte cap (ASMPC_MAX_ARTIFACT_BYTES)")
+        buf = bytearray(size)
+        view, got = memoryview(buf), 0
+        while got < size:
+            n = os.readv(fd, [view[got:]])
+            if n == 0:
+                break
+            got += n
+        if got != size or os.read(fd, 1):
+            raise ArtifactError(path, "size", "the file changed size while it was read")
+        return buf
+    except OSError as e:
+        raise ArtifactError(path, "readable", f"cannot read: {e.strerror or e}") from None
+    finally:
+        os.close(fd)
+
+
+def _check_dataset(path, name, dsid, file_bytes, cap) -> tuple:
+    """Structural checks of one dataset before anything of it is read; returns its shape."""
+    dcpl = dsid.get_create_plist()
+    layout = dcpl.get_layout()
+    if layout == h5py.h5d.VIRTUAL:
+        raise ArtifactError(path, "virtual", f"dataset {name} is a virtual dataset (data mapped from other files)")
+    if dcpl.get_external_count() > 0:
+        raise ArtifactError(path, "external", f"dataset {name} keeps its data in external files")
+    nf = dcpl.get_nfilters()
+    if nf > 0:
+        ids = [dcpl.get_filter(i)[0] for i in range(nf)]
+        raise ArtifactError(path, "filters", f"dataset {name} uses filters {ids}; artifacts are written unfiltered")
+    if layout not in (h5py.h5d.CONTIGUOUS, h5py.h5d.COMPACT):
+        raise ArtifactError(path, "storage", f"dataset {name} has storage layout {layout}; "
+                                             "artifacts use contiguous or compact storage")
+    tid = dsid.get_type()
+    cls, size = tid.get_class(), tid.get_size()
+    if not ((cls == h5py.h5t.FLOAT and size in (4, 8)) or (cls == h5py.h5t.INTEGER and size in (1, 2, 4, 8))):
+        raise ArtifactError(path, "dtype", f"dataset {name} has HDF5 type class {cls}, size {size}; "
+                                           "expected float32/64 or an integer")
+    space = dsid.get_space()
+    kind = space.get_simple_extent_type()
+    if kind == h5py.h5s.SCALAR:
+        shape = ()
+    elif kind == h5py.h5s.SIMPLE:
+        shape = tuple(int(d) for d in space.shape)
+    else:
+        raise ArtifactError(path, "shape", f"dataset {name} has an empty (null) dataspace")
+    if len(shape) > MAX_RANK:
+        raise ArtifactError(path, "shape", f"dataset {name} has rank {len(shape)} > {MAX_RANK}")
+    nbytes = math.prod(shape) * size
+    if nbytes > cap or nbytes > file_bytes:
+        raise ArtifactError(path, "size", f"dataset {name} declares shape {shape} ({nbytes} bytes) in a "
+                                          f"{file_bytes}-byte file (cap {cap})")
+    stored = dsid.get_storage_size()
+    if stored != nbytes:
+        raise ArtifactError(path, "storage", f"dataset {name} declares {nbytes} bytes and stores {stored}")
+    if layout == h5py.h5d.CONTIGUOUS and nbytes > 0:
+        off = dsid.get_offset()
+        if off is None or off < _seal.HEADER_BYTES or off + nbytes > file_bytes:
+            raise ArtifactError(path, "storage", f"dataset {name}: its data ({nbytes} bytes at {off}) lies "
+                                                 f"outside the {file_bytes}-byte file")
+    return shape
+
+
+_ATTR_CLASSES = (h5py.h5t.STRING, h5py.h5t.FLOAT, h5py.h5t.INTEGER, h5py.h5t.ENUM)
+
+
+def _read_attrs(path, name, obj) -> dict:
+    out = {}
+    names = list(obj.attrs.keys())
+    if len(names) > MAX_ATTRIBUTES:
+        raise ArtifactError(path, "size", f"{name} has {len(names)} attributes (max {MAX_ATTRIBUTES})")
+    for k in names:
+        aid = h5py.h5a.open(obj.id, k.encode())
+        cls = aid.get_type().get_class()
+        if cls not in _ATTR_CLASSES:
+            raise ArtifactError(path, "dtype", f"attribute {name}@{k} has HDF5 type class {cls}")
+        space = aid.get_space()
+        n = 1 if space.get_simple_extent_type() == h5py.h5s.SCALAR else math.prod(space.shape or (0,))
+        if n * aid.get_type().get_size() > MAX_ATTRIBUTE_BYTES or aid.get_storage_size() > MAX_ATTRIBUTE_BYTES:
+            raise ArtifactError(path, "size", f"attribute {name}@{k} declares over {MAX_ATTRIBUTE_BYTES} bytes")
+        out[k] = _plain(obj.attrs[k])
+    return out
+
+
+def _walk(path, f, file_bytes, cap):
+    """Every group and dataset reachable by hard links, checked before any data is read.
+
+    Returns ({group path: attrs}, {dataset path: (h5py.Dataset, shape, attrs)}).
+    """
+    groups = {"/": _read_attrs(path, "/", f)}
+    datasets = {}
+    seen = {h5py.h5o.get_info(f.id).addr}
+    todo = [("/", f, 0)]
+    count = 1
+    while todo:
+        gname, g, depth = todo.pop()
+        for k in list(g.keys()):
+            child = (gname.rstrip("/") + "/" + k)
+            info = g.id.links.get_info(k.encode())
+            if info.type != h5py.h5l.TYPE_HARD:
+                what = {h5py.h5l.TYPE_SOFT: "a soft link", h5py.h5l.TYPE_EXTERNAL: "an external link"}.get(
+                    info.type, f"a link of type {info.type}")
+                raise ArtifactError(path, "links", f"{child} is {what}; artifacts hold hard links only")
+            count += 1
+            if count > MAX_OBJECTS:
+                raise ArtifactError(path, "structure", f"more than {MAX_OBJECTS} objects")
+            oinfo = h5py.h5o.get_info(g.id, k.encode())
+            if oinfo.addr in seen:
+                raise ArtifactError(path, "links", f"{child} links to an object already linked elsewhere")
+            seen.add(oinfo.addr)
+            if oinfo.type == h5py.h5o.TYPE_GROUP:
+                if depth + 1 > MAX_DEPTH:
+                    raise ArtifactError(path, "structure", f"{child}: groups nested deeper than {MAX_DEPTH}")
+                sub = g[k]
+                groups[child] = _read_attrs(path, child, sub)
+                todo.append((child, sub, depth + 1))
+            elif oinfo.type == h5py.h5o.TYPE_DATASET:
+                dsid = h5py.h5d.open(g.id, k.encode())
+                shape = _check_dataset(path, child, dsid, file_bytes, cap)
+                ds = h5py.Dataset(dsid)
+                datasets[child] = (ds, shape, _read_attrs(path, child, ds))
+            else:
+                raise ArtifactError(path, "structure", f"{child} is an HDF5 object of type {oinfo.type} "
+                                                       "(artifacts hold groups and datasets only)")
+    return groups, datasets
+
+
+def read_artifact(path, *, trusted_keys=None, max_bytes=None) -> Artifact:
+    """Verify and load an artifact; raises :class:`ArtifactError` naming the check.
+
+    ``trusted_keys``: Ed25519 public keys (PEM/raw files or bytes, or key objects); when
+    given (even empty), only artifacts signed by one of them are accepted. ``max_bytes``
+    caps the file size (default ``ASMPC_MAX_ARTIFACT_BYTES`` or 4 GiB).
     """
     path = Path(path)
-    if not path.is_file():
-        raise ArtifactError(path, "exists", "no such file")
+    cap = _max_bytes(max_bytes)
+    raw = read_file_bytes(path, cap)
     try:
-        f = h5py.File(path, "r")
-    except (OSError, ValueError) as e:
-        raise ArtifactError(path, "readable", f"not a readable HDF5 file (truncated or corrupt?): {e}") from None
+        s = _seal.verify_bytes(raw, trusted_keys)
+    except _seal.SealError as e:
+        raise ArtifactError(path, e.check, e.detail) from None
+    try:
+        f = h5py.File(_Memory(raw), "r")
+    except Exception as e:  # noqa: BLE001 -- whatever libhdf5 says, the file is unreadable
+        raise ArtifactError(path, "readable", f"not a readable HDF5 file: {type(e).__name__}: {e}") from None
     try:
         with f:
-            fmt = _plain(f.attrs.get("format", ""))
-            if fmt != FORMAT:
-                raise ArtifactError(path, "format", f"format attribute is {fmt!r}, expected {FORMAT!r}")
-            ver = _plain(f.attrs.get("schema_version", None))
-            if not isinstance(ver, int) or ver != SCHEMA_VERSION:
-                raise ArtifactError(path, "schema_version",
-                                    f"schema_version is {ver!r}; this runtime reads version {SCHEMA_VERSION} only")
-            attrs = {}
-            for group, names in ATTRIBUTES.items():
-                if group != "/" and group not in f:
-                    raise ArtifactError(path, "layout", f"group {group} is missing")
-                g = f if group == "/" else f[group]
-                for k in names:
-                    if k not in g.attrs:
-                        raise ArtifactError(path, "layout", f"attribute {group}@{k} is missing")
-            all_groups = ["/"] + ["/" + n for n, o in _walk(f) if isinstance(o, h5py.Group)]
-            for group in all_groups:
-                g = f if group == "/" else f[group]
-                attrs[group] = {k: _plain(v) for k, v in g.attrs.items()}
-            datasets = {}
-            for dpath in DATASETS:
-                if dpath not in f:
-                    raise ArtifactError(path, "layout", f"dataset {dpath} is missing")
-            for name, obj in _walk(f):
-                if not isinstance(obj, h5py.Dataset):
-                    continue
-                dpath = "/" + name
-                try:
-                    arr = obj[()]
-                except (OSError, ValueError) as e:
-                    raise ArtifactError(path, "readable", f"dataset {dpath} cannot be read: {e}") from None
-                want = _plain(obj.attrs.get("sha256", ""))
-                if dataset_digest(arr) != want:
-                    raise ArtifactError(path, "digest", f"dataset {dpath} does not match its SHA-256 (corrupted or tampered)")
-                datasets[dpath] = arr
-            if _attributes_digest(f) != _plain(f.attrs["attributes_sha256"]):
-                raise ArtifactError(path, "digest", "attributes do not match attributes_sha256 (tampered)")
-            cfg = attrs["/"]["config_toml"]
-            if hashlib.sha256(cfg.encode()).hexdigest() != attrs["/"]["config_sha256"]:
-                raise ArtifactError(path, "digest", "config_toml does not match config_sha256")
+            attrs, datasets = _read_verified(path, f, len(raw), cap)
     except ArtifactError:
         raise
-    except (OSError, KeyError, ValueError, RuntimeError) as e:
+    except MemoryError:
+        raise ArtifactError(path, "size", "out of memory while reading") from None
+    except Exception as e:  # noqa: BLE001 -- any other failure inside h5py is a refusal, never a traceback
         raise ArtifactError(path, "readable", f"{type(e).__name__}: {e}") from None
-    return Artifact(str(path), file_sha256(path), datasets, attrs)
+    sha = hashlib.sha256(raw).hexdigest()
+    del raw
+    return Artifact(str(path), sha, datasets, attrs, s.key_id.hex() if (trusted_keys is not None) else None)
 
 
-def _walk(f):
-    out = []
-    f.visititems(lambda n, o: out.append((n, o)))
-    return out
+def _read_verified(path, f, file_bytes, cap):
+    groups, dsets = _walk(path, f, file_bytes, cap)
+    root = groups["/"]
+    fmt = root.get("format", "")
+    if fmt != FORMAT:
+        raise ArtifactError(path, "format", f"format attribute is {fmt!r}, expected {FORMAT!r}")
+    ver = root.get("schema_version", None)
+    if not isinstance(ver, int) or isinstance(ver, bool) or ver != SCHEMA_VERSION:
+        raise ArtifactError(path, "schema_version",
+                            f"schema_version is {ver!r}; this runtime reads version {SCHEMA_VERSION} only")
+    for group, names in ATTRIBUTES.items():
+        if group not in groups:
+            raise ArtifactError(path, "layout", f"group {group} is missing")
+        for k in names:
+            if k not in groups[group]:
+                raise ArtifactError(path, "layout", f"attribute {group}@{k} is missing")
+    for dpath in DATASETS:
+        if dpath not in dsets:
+            raise ArtifactError(path, "layout", f"dataset {dpath} is missing")
+    try:
+        check_shapes(groups, {k: v[1] for k, v in dsets.items()})
+    except LayoutProblem as e:
+        raise ArtifactError(path, e.check, e.detail) from None
+    datasets = {}
+    for dpath, (ds, shape, dattrs) in dsets.items():
+        want = dattrs.get("sha256", "")
+        try:
+            arr = ds[()]
+        except (OSError, ValueError) as e:
+            raise ArtifactError(path, "readable", f"dataset {dpath} cannot be read: {e}") from None
+        if dataset_digest(arr) != want:
+            raise ArtifactError(path, "digest", f"dataset {dpath} does not match its SHA-256 (corrupted or tampered)")
+        datasets[dpath] = arr
+    items = {}
+    for name, a in list(groups.items()) + [(k, v[2]) for k, v in dsets.items()]:
+        for k, v in a.items():
+            if not (name == "/" and k == "attributes_sha256"):
+                items[f"{name}@{k}"] = v
+    if _digest_items(items) != root["attributes_sha256"]:
+        raise ArtifactError(path, "digest", "attributes do not match attributes_sha256 (tampered)")
+    cfg = root["config_toml"]
+    if not isinstance(cfg, str) or hashlib.sha256(cfg.encode()).hexdigest() != root["config_sha256"]:
+        raise ArtifactError(path, "digest", "config_toml does not match config_sha256")
+    return groups, datasets

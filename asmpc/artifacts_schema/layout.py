@@ -72,3 +72,85 @@ ATTRIBUTES = {
         "dtype": "DP float type",
     },
 }
+
+
+class LayoutProblem(ValueError):
+    """A declared shape disagrees with the layout; ``check`` names the failed check."""
+
+    def __init__(self, check: str, detail: str):
+        self.check, self.detail = check, detail
+        super().__init__(detail)
+
+
+def _json_list(attrs, group, name) -> list:
+    import json
+    try:
+        v = json.loads(attrs[group][name])
+    except (TypeError, ValueError) as e:
+        raise LayoutProblem("layout", f"{group}@{name} is not JSON: {e}") from None
+    if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+        raise LayoutProblem("layout", f"{group}@{name} is not a JSON list of names")
+    return v
+
+
+def _int(v) -> int | None:
+    if isinstance(v, bool) or not isinstance(v, int):
+        return None
+    return v
+
+
+def check_shapes(attrs: dict, shapes: dict) -> None:
+    """Check every declared dataset shape against the layout's symbols, before any data is read.
+
+    ``attrs``: {group: {name: plain value}}, ``shapes``: {dataset path: declared shape}. The
+    symbols come from the attributes (n, m: state and control names; the grid: /value@shape;
+    K: /cloud@segments) and the cloud (N: /cloud/points rows, S: /cloud/paths samples).
+    Raises :class:`LayoutProblem` (checks ``shape``, ``segments``, ``fallback``, ``layout``).
+    """
+    n = len(_json_list(attrs, "/model", "state_names"))
+    m = len(_json_list(attrs, "/model", "control_names"))
+    if n < 1 or m < 1:
+        raise LayoutProblem("layout", f"the model has {n} states and {m} controls")
+    raw_grid = attrs["/value"]["shape"]
+    grid = tuple(_int(v) for v in raw_grid) if isinstance(raw_grid, list) else None
+    if grid is None or len(grid) != n or any(g is None or g < 2 for g in grid):
+        raise LayoutProblem("shape", f"/value@shape is {raw_grid!r}; expected {n} integers >= 2 (one per state)")
+    K = _int(attrs["/cloud"]["segments"])
+    if K is None or K < 1:
+        raise LayoutProblem("segments", f"/cloud@segments is {attrs['/cloud']['segments']!r}; expected an integer >= 1")
+    pts = shapes["/cloud/points"]
+    if len(pts) != 2 or pts[0] < 1 or pts[1] != n:
+        raise LayoutProblem("shape", f"/cloud/points has shape {pts}, expected (N >= 1, {n})")
+    N = pts[0]
+    paths = shapes["/cloud/paths"]
+    if len(paths) != 3 or paths[0] != N or paths[2] != n or paths[1] < 2:
+        raise LayoutProblem("shape", f"/cloud/paths has shape {paths}, expected ({N}, S >= 2, {n})")
+    if (paths[1] - 1) % K:
+        raise LayoutProblem("segments", f"/cloud/paths has {paths[1]} samples per point: not K x substeps + 1 "
+                                        f"for K = /cloud@segments = {K}")
+    want = {"/value/V": grid, "/cloud/controls": (N, K, m), "/cloud/cost": (N,),
+            "/runtime/fallback_controls": (K, m), "/runtime/fallback_point": (n,)}
+    for name, w in want.items():
+        if tuple(shapes[name]) != w:
+            check = "fallback" if name.startswith("/runtime/") else \
+                "segments" if name == "/cloud/controls" and len(shapes[name]) == 3 and shapes[name][1] != K else "shape"
+            raise LayoutProblem(check, f"{name} has shape {tuple(shapes[name])}, expected {w}")
+    lv = shapes["/controls/levels"]
+    if len(lv) != 2 or lv[0] < 1 or lv[1] != m:
+        raise LayoutProblem("shape", f"/controls/levels has shape {lv}, expected (Nu >= 1, {m})")
+    per_axis = attrs.get("/controls", {}).get("levels_per_axis")
+    if isinstance(per_axis, list) and all(_int(v) is not None for v in per_axis):
+        import math
+        if len(per_axis) != m or math.prod(per_axis) != lv[0]:
+            raise LayoutProblem("shape", f"/controls/levels has {lv[0]} rows; /controls@levels_per_axis "
+                                         f"{per_axis} gives {math.prod(per_axis)}")
+    if "/backward/time_to_reach" in shapes and tuple(shapes["/backward/time_to_reach"]) != grid:
+        raise LayoutProblem("shape", f"/backward/time_to_reach has shape {shapes['/backward/time_to_reach']}, "
+                                     f"expected the grid {grid}")
+    if "/value/V_T" in shapes:
+        vt = tuple(shapes["/value/V_T"])
+        times = attrs["/value"].get("times_s")
+        J1 = len(times) if isinstance(times, list) else None
+        if J1 is None or vt != (J1, *grid):
+            raise LayoutProblem("shape", f"/value/V_T has shape {vt}, expected ({J1}, *{grid}) "
+                                         "(one table per /value@times_s)")

@@ -16,6 +16,7 @@ import numpy as np
 
 import asmpc
 from asmpc.artifacts_schema import write_artifact
+from asmpc.artifacts_schema.io import check_writable, remove_stale_temporaries
 from asmpc.offline.cloud import Cloud, build_cloud, hausdorff_distance, integrate_sequences
 from asmpc.models import QuadraticRunningCost
 from asmpc.offline.horizon import solve_finite_horizon, terminal_quadratic
@@ -69,9 +70,30 @@ def build_cloud_for(cfg, levels=None, resolution=None) -> Cloud:
     return build_cloud(cfg.model, cfg.cost, lv, h.segments, h.delta_s, h.substeps_per_segment, res)
 
 
-def build_tables(cfg, out, *, progress: bool = False, devices=None, log=None) -> BuildResult:
-    """Compile ``cfg`` (a VehicleConfig) into the artifact ``out``; returns what was built."""
+def prepare_output(out) -> None:
+    """Before any work: remove stale temporaries of dead builds of ``out`` and check that
+    ``out`` can be written (raises OSError)."""
+    remove_stale_temporaries(out)
+    check_writable(out)
+
+
+def build_tables(cfg, out, *, progress: bool = False, devices=None, log=None, signing_key=None) -> BuildResult:
+    """Compile ``cfg`` (a VehicleConfig) into the artifact ``out``; returns what was built.
+
+    ``out`` is checked writable before the work starts. The written file is verified with
+    the runtime's own loader (signature included when ``signing_key``, an Ed25519 private
+    key or key file, is given) before it replaces ``out``: a refusal raises ArtifactError
+    and leaves the previous ``out`` in place.
+    """
     say = log or (lambda msg: None)
+    if signing_key is not None:
+        from asmpc.artifacts_schema.seal import SealError, load_private_key
+        from asmpc.artifacts_schema.io import ArtifactError
+        try:
+            signing_key = load_private_key(signing_key)
+        except SealError as e:
+            raise ArtifactError(out, e.check, e.detail) from None
+    prepare_output(out)
     t0 = time.perf_counter()
     h = cfg.horizon
     say(f"cloud: {np.prod(cfg.control_levels)}^{h.segments} sequences over Δ = {h.delta_s} s")
@@ -171,5 +193,8 @@ def build_tables(cfg, out, *, progress: bool = False, devices=None, log=None) ->
         attrs["/backward"] = {"target_json": json.dumps(cfg.backward.target.__dict__),
                               "horizon_s": cfg.backward.horizon_s, "dt_s": problem.dt_s,
                               "seconds": backward.seconds}
-    sha = write_artifact(Path(out), datasets, attrs)
+    from asmpc.online.tables import load_tables
+    trusted = None if signing_key is None else [signing_key.public_key()]
+    sha = write_artifact(Path(out), datasets, attrs, signing_key=signing_key,
+                         verify=lambda tmp: load_tables(tmp, trusted_keys=trusted))
     return BuildResult(str(out), sha, seconds, cloud, value, t_cloud, eps, bound, d_h, len(ref.cost))
