@@ -5,4 +5,6 @@ into a versioned HDF5 artifact (:mod:`asmpc.artifacts_schema`); online, :mod:`as
 (numpy + h5py only) loads it and runs AS-MPC steps inside a time budget.
 """
 
-__version__ = "0.1.0"
+from asmpc._version import __version__
+
+__all__ = ["__version__"]

@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from asmpc.offline._x64 import float64
 from asmpc.numerics.integrate import rk4_step
 from asmpc.numerics.se2 import wrap_angle
 
@@ -91,6 +92,7 @@ class _Cost:
         return isinstance(other, _Cost) and self.cost == other.cost
 
 
+@float64
 def integrate_sequences(model, running_cost, controls: np.ndarray, segment_s: float, substeps: int):
     """Paths (N, S, n) and running costs (N,) of control sequences (N, K, m) from the origin."""
     paths, cost = _integrate(_Dynamics(model), _Cost(running_cost), jnp.asarray(controls, jnp.float64),
@@ -119,6 +121,7 @@ def merge_epsilon_net(points: np.ndarray, cost: np.ndarray, resolution, heading_
     return keep[np.argsort(cost[keep], kind="stable")]
 
 
+@float64
 def build_cloud(model, running_cost, levels: np.ndarray, segments: int, delta_s: float,
                 substeps_per_segment: int, merge_resolution) -> Cloud:
     """The merged ε-dense cloud for control set ``levels`` (Nu, m) over Δ = ``delta_s``."""
@@ -142,6 +145,7 @@ def _directed(a, b, scale, periodic):
     return jnp.sqrt(jnp.max(jax.lax.map(one, a, batch_size=256)))
 
 
+@float64
 def hausdorff_distance(a: np.ndarray, b: np.ndarray, heading_axes=(), heading_scale_m: float = 1.0) -> float:
     """Hausdorff distance between point sets (rows), headings wrapped and weighted by
     ``heading_scale_m`` metres per radian (other axes in their own units)."""

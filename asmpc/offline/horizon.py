@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from asmpc.offline._x64 import float64
 from asmpc.offline.transitions import general_transitions, shift_transitions
 from asmpc.offline.value import ValueProblem, choose_method, initial_values
 
@@ -34,6 +35,7 @@ def terminal_quadratic(grid, weights) -> np.ndarray:
     return 0.5 * np.sum(np.asarray(weights) * nodes ** 2, axis=1).reshape(grid.shape)
 
 
+@float64
 def solve_finite_horizon(p: ValueProblem, terminal: np.ndarray, horizon_s: float, delta_s: float,
                          method: str = "auto") -> HorizonSolution:
     """V_jΔ for j = 0 .. horizon_s / delta_s by backward DP with step ``p.dt_s``."""

@@ -29,6 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from asmpc.offline._x64 import float64
 from asmpc.numerics.grid import GridSpec
 from asmpc.numerics.integrate import rk4_step
 from asmpc.numerics.simplex import SimplexInterpolator
@@ -78,6 +79,7 @@ class GeneralTransitions:
         return jnp.min(self.c + jnp.sum(self.w * V[self.flat], axis=1), axis=0)
 
 
+@float64
 def general_transitions(p, nodes: np.ndarray, dtype) -> GeneralTransitions:
     """Stencils of the cells at ``nodes`` (C, n) for every control of problem ``p``."""
     interp = SimplexInterpolator(p.grid, jnp, dtype=np.float64)
@@ -173,6 +175,7 @@ class ShiftTransitions:
         return best
 
 
+@float64
 def shift_transitions(p, dtype, n_devices: int = 1) -> ShiftTransitions:
     g = p.grid
     inv = invariant_axes(p)

@@ -33,6 +33,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from asmpc.offline._x64 import float64
 from asmpc.numerics.grid import GridSpec
 from asmpc.offline.transitions import (Constraints, GeneralTransitions, ShiftTransitions, general_transitions,
                                        invariant_axes, shift_transitions)
@@ -138,6 +139,7 @@ def initial_values(p: ValueProblem):
     return g.copy(), pinned, g
 
 
+@float64
 def solve_value(p: ValueProblem, devices=None, progress=None, block: int = 10,
                 method: str = "auto") -> ValueSolution:
     """Run value iteration to convergence (``tolerance``) or ``max_iterations``.

@@ -1,0 +1,38 @@
+"""``python -m asmpc {build,run,inspect} ...``: the three tools as one click group."""
+
+from __future__ import annotations
+
+import sys
+
+from asmpc._entry import require_offline
+
+
+def main() -> None:
+    require_offline("python -m asmpc")
+    import click
+
+    from asmpc._version import __version__
+    from asmpc.cli import build_main, run_main
+
+    @click.group(context_settings={"help_option_names": ["-h", "--help"]})
+    @click.version_option(__version__, prog_name="asmpc")
+    def group():
+        """AS-MPC tools: compile tables (build), fly a mission (run), verify and summarise an artifact
+        (inspect). `python -m asmpc COMMAND --help` for each."""
+
+    @click.command("inspect", context_settings={"ignore_unknown_options": True, "allow_extra_args": True,
+                                                "help_option_names": []}, add_help_option=False)
+    @click.argument("args", nargs=-1, type=click.UNPROCESSED)
+    def inspect(args):
+        """Verify an artifact and summarise it (asmpc-inspect; --help for its options)."""
+        from asmpc.inspect_cli import main as inspect_main
+        sys.exit(inspect_main(list(args)))
+
+    group.add_command(build_main, "build")
+    group.add_command(run_main, "run")
+    group.add_command(inspect, "inspect")
+    group(prog_name="python -m asmpc")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,40 @@
+"""Console entry points that need the ``offline`` extra (click, JAX, ...).
+
+A plain ``pip install asmpc`` installs the runtime and asmpc-inspect only; asmpc-build and
+asmpc-run then say which extra to install (exit 2) instead of dying on an ImportError.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+
+EXIT_BAD_INPUT = 2
+#: import names of the ``offline`` extra (pyproject.toml [project.optional-dependencies])
+OFFLINE_MODULES = ("click", "jax", "scipy", "tqdm", "matplotlib")
+
+
+def missing_offline_modules() -> list[str]:
+    return [m for m in OFFLINE_MODULES if importlib.util.find_spec(m) is None]
+
+
+def require_offline(tool: str) -> None:
+    """Exit 2 with the pip command when a module of the ``offline`` extra is missing."""
+    missing = missing_offline_modules()
+    if missing:
+        print(f"error: {tool} needs the 'offline' extra (missing: {', '.join(missing)}); "
+              f"install it with: pip install \"asmpc[offline]\" (from a checkout: pip install \".[offline]\")",
+              file=sys.stderr)
+        sys.exit(EXIT_BAD_INPUT)
+
+
+def build() -> None:
+    require_offline("asmpc-build")
+    from asmpc.cli import build_main
+    build_main()
+
+
+def run() -> None:
+    require_offline("asmpc-run")
+    from asmpc.cli import run_main
+    run_main()
