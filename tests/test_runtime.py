@@ -1,5 +1,6 @@
 """The online step: decisions, SE(2) transform, obstacles, budget, statused fallbacks."""
 
+import json
 import math
 
 import numpy as np
@@ -16,18 +17,37 @@ def ctl(small_tables):
     return Controller(small_tables)
 
 
-def _brute_force(tables, state, target, blocked=None):
-    """Reference: move every cloud point to the world, then to the target frame, evaluate V."""
-    p = tables.cloud_points
+def _to_target_frame(tables, state, target, p):
     x, y, th = state
-    wx = x + np.cos(th) * p[:, 0] - np.sin(th) * p[:, 1]
-    wy = y + np.sin(th) * p[:, 0] + np.cos(th) * p[:, 1]
-    wth = th + p[:, 2]
+    wx = x + np.cos(th) * p[..., 0] - np.sin(th) * p[..., 1]
+    wy = y + np.sin(th) * p[..., 0] + np.cos(th) * p[..., 1]
+    wth = th + p[..., 2]
     tx, ty, tth = target
     ex = np.cos(tth) * (wx - tx) + np.sin(tth) * (wy - ty)
     ey = -np.sin(tth) * (wx - tx) + np.cos(tth) * (wy - ty)
     eth = (wth - tth + np.pi) % (2 * np.pi) - np.pi
+    return ex, ey, eth
+
+
+def _brute_force(tables, state, target, blocked=None, entry=True):
+    """Reference: move every cloud point to the world, then to the target frame, evaluate V;
+    a path with a sample (after the start) inside the target set scores its running cost up
+    to the first such sample (the cost rate of a control is time + Σ w u², constant per segment)."""
+    ex, ey, eth = _to_target_frame(tables, state, target, tables.cloud_points)
     J = tables.cloud_cost + simplex_interpolate(tables.V, tables.grid, np.column_stack([ex, ey, eth]))
+    if entry:
+        tol_p, tol_h = tables.target["position_tolerance_m"], tables.target["heading_tolerance_rad"]
+        px, py, pth = _to_target_frame(tables, state, target, tables.cloud_paths)
+        inside = (np.hypot(px, py) <= tol_p) & (np.abs(pth) <= tol_h)
+        inside[:, 0] = False
+        S, K = tables.cloud_paths.shape[1], tables.cloud_controls.shape[1]
+        sub = (S - 1) // K
+        w = np.asarray(json.loads(tables.attrs["/value"]["running_cost_json"])["control"])
+        rate = 1.0 + (w * tables.cloud_controls ** 2).sum(-1)              # (N, K) per second
+        step_cost = np.repeat(rate, sub, axis=1) * tables.segment_s / sub
+        cum = np.concatenate([np.zeros((len(J), 1)), np.cumsum(step_cost, axis=1)], axis=1)
+        for i in np.flatnonzero(inside.any(axis=1)):
+            J[i] = cum[i, int(np.argmax(inside[i]))]
     if blocked is not None:
         J = np.where(blocked, np.inf, J)
     return J
@@ -35,15 +55,28 @@ def _brute_force(tables, state, target, blocked=None):
 
 def test_step_picks_the_argmin_of_cost_plus_value(ctl, small_tables):
     rng = np.random.default_rng(0)
-    for _ in range(20):
-        s = (rng.uniform(-3, 6), rng.uniform(-3, 5), rng.uniform(-np.pi, np.pi))
+    entering = 0
+    for k in range(60):
+        if k % 3:
+            s = (rng.uniform(-3, 6), rng.uniform(-3, 5), rng.uniform(-np.pi, np.pi))
+        else:                                    # near the target: paths that enter it part-way
+            s = (TARGET[0] + rng.uniform(-1.5, 1.5), TARGET[1] + rng.uniform(-1.5, 1.5),
+                 TARGET[2] + rng.uniform(-0.8, 0.8))
         d = ctl.step(s, TARGET)
         assert d.status is Status.OK
         J = _brute_force(small_tables, s, TARGET)
-        assert d.index == int(np.argmin(J)) and d.value == pytest.approx(J.min(), abs=1e-9)
-        np.testing.assert_array_equal(d.controls, small_tables.cloud_controls[d.index])
-        p = small_tables.cloud_points[d.index]
-        assert d.predicted_state[0] == pytest.approx(s[0] + math.cos(s[2]) * p[0] - math.sin(s[2]) * p[1])
+        # the argmin (paths sharing their first segment tie when they enter during it)
+        assert J[d.index] == pytest.approx(J.min(), abs=1e-9) and d.value == pytest.approx(J.min(), abs=1e-9)
+        if d.hold_s == pytest.approx(small_tables.delta_s):
+            np.testing.assert_array_equal(d.controls, small_tables.cloud_controls[d.index])
+            p = small_tables.cloud_points[d.index]
+            assert d.predicted_state[0] == pytest.approx(s[0] + math.cos(s[2]) * p[0] - math.sin(s[2]) * p[1])
+        else:                                    # enters the target part-way: controls up to entry
+            entering += 1
+            n = len(d.controls)
+            np.testing.assert_array_equal(d.controls, small_tables.cloud_controls[d.index][:n])
+            assert (n - 1) * small_tables.segment_s < d.hold_s <= n * small_tables.segment_s + 1e-12
+    assert entering >= 1                         # the suite exercises both kinds of decision
 
 
 def test_decision_is_invariant_under_a_rigid_motion_of_state_and_target(ctl):
@@ -59,7 +92,7 @@ def test_decision_is_invariant_under_a_rigid_motion_of_state_and_target(ctl):
 
 
 def test_obstacles_mask_points_whose_path_enters_them(small_tables):
-    ctl = Controller(small_tables, obstacle_margin_m=0.0)
+    ctl = Controller(small_tables, obstacle_margin_m=0.0, detours=False)
     s = (0.0, 0.0, 0.0)
     free = ctl.step(s, TARGET)
     ox, oy = free.predicted_state[:2]
@@ -71,6 +104,12 @@ def test_obstacles_mask_points_whose_path_enters_them(small_tables):
     blocked = np.any(np.hypot(small_tables.cloud_paths[:, :, 0] - ox, small_tables.cloud_paths[:, :, 1] - oy) <= 0.3,
                      axis=1)
     assert d.index == int(np.argmin(_brute_force(small_tables, s, TARGET, blocked)))
+
+
+def _unorder(order, a):
+    out = np.empty_like(a)
+    out[order] = a
+    return out
 
 
 def test_mask_equals_its_definition_on_random_states_and_obstacles(small_tables):
@@ -98,10 +137,13 @@ def test_mask_equals_its_definition_on_random_states_and_obstacles(small_tables)
         d = dist[in_reach]
         hit = (d.min(axis=2) <= 0).any(axis=0)
         kept = hit | (d.min(axis=2) < np.minimum(margin, now[in_reach])[:, None]).any(axis=0)
-        blocked, got_hit, clearance = got
+        blocked, got_hit, clearance, done, n_reach = got
+        assert done == n_reach == int(in_reach.sum())
+        order = ctl._order                       # the controller's cloud order -> the artifact's
+        blocked, got_hit = _unorder(order, blocked), _unorder(order, got_hit)
         np.testing.assert_array_equal(got_hit, hit)
         np.testing.assert_array_equal(blocked, kept)
-        along, end = clearance()
+        along, end = (_unorder(order, a) for a in clearance())
         np.testing.assert_allclose(along, d.min(axis=2).min(axis=0), atol=1e-9)
         np.testing.assert_allclose(end, d[:, :, -1].min(axis=0), atol=1e-9)
         checked += 1
@@ -151,20 +193,24 @@ def test_paths_keep_the_clearance_margin_and_it_is_relaxed_only_when_needed(smal
     # none touches it, so the margin is relaxed and the radius alone is kept
     wide = Controller(small_tables, obstacle_margin_m=5.0)
     d = wide.step(s, TARGET, [(3.0, 0.0, 0.5)])
-    assert d.status is Status.OK and "relaxed" in d.message
+    assert d.status is Status.MARGIN_RELAXED and d.margin_relaxed and "relaxed" in d.message
     p = small_tables.cloud_paths[d.index]
     assert np.hypot(p[:, 0] - 3.0, p[:, 1]).min() > 0.5
 
 
 def test_cloud_fully_blocked_flies_the_clearest_path(ctl, small_tables):
-    obs = [(0.0, 0.0, 50.0)]
-    d = ctl.step((0, 0, 0), TARGET, obs)
+    # a closed ring of circles around the vehicle (outside all of them) that every path enters
+    ring = [(0.9 * math.cos(a), 0.9 * math.sin(a), 0.6) for a in np.linspace(0, 2 * np.pi, 12, endpoint=False)]
+    d = ctl.step((0, 0, 0), TARGET, ring)
     assert d.status is Status.ALL_BLOCKED and d.is_fallback and d.value == math.inf and d.index >= 0
-    # inside a huge obstacle: the path whose closest approach (after the start) is farthest
-    # from the centre, ties broken by the farthest end point
-    dist = np.hypot(small_tables.cloud_paths[:, 1:, 0], small_tables.cloud_paths[:, 1:, 1])
-    best = np.lexsort((-dist[:, -1], -dist.min(axis=1)))[0]
-    assert dist[d.index].min() == pytest.approx(dist[best].min()) and dist[d.index, -1] == pytest.approx(dist[best, -1])
+    # the path whose closest approach (after the start) keeps farthest from every surface,
+    # ties broken by the clearance of its end point
+    P = small_tables.cloud_paths[:, 1:, :2]
+    clear = np.min([np.hypot(P[..., 0] - ox, P[..., 1] - oy) - r for ox, oy, r in ring], axis=0)   # (N, S-1)
+    assert (clear.min(axis=1) < 0).all()                     # the ring does block every path
+    best = np.lexsort((-clear[:, -1], -clear.min(axis=1)))[0]
+    assert clear[d.index].min() == pytest.approx(clear[best].min())
+    assert clear[d.index, -1] == pytest.approx(clear[best, -1])
     np.testing.assert_array_equal(d.controls, small_tables.cloud_controls[d.index])
 
 
@@ -174,12 +220,13 @@ def test_budget_exhausted_returns_best_so_far(small_tables):
     assert d.status is Status.BUDGET_EXCEEDED and not d.is_fallback
     assert d.evaluated == 10                     # stopped after the first chunk
     J = _brute_force(small_tables, (0.0, 0.0, 0.0), TARGET)
-    assert d.index == int(np.argmin(J[:10]))
+    first = c._order[:10]                        # the first chunk of the coarse-to-fine order
+    assert d.index == int(first[np.argmin(J[first])])
 
 
 def test_internal_errors_are_caught_and_statused(small_tables):
     c = Controller(small_tables)
-    c._values = None                             # sabotage: the evaluator will raise
+    c._full = c._parts = None                    # sabotage: the evaluator will raise
     d = c.step((0.0, 0.0, 0.0), TARGET)
     assert d.status is Status.INTERNAL_ERROR and "Error" in d.message and d.is_fallback
 

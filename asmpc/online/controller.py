@@ -23,43 +23,103 @@ from asmpc.numerics.simplex import SimplexInterpolator
 from asmpc.online.cloud_values import CloudValues, HaloTable, se2_grid_bounds
 from asmpc.online.decision import Decision, Status
 from asmpc.online.frames import GridBounds, as_pose, relative_pose, wrap as _wrap
+from asmpc.online.inputs import local_obstacles, parse_obstacles, parse_pose, path_clearance
 from asmpc.online.tables import Tables
+from asmpc.online.cloud_order import coarse_to_fine_order
+from asmpc.online.entry import TargetEntry, path_running_cost
+from asmpc.online.obstacles import DetourCost, PathMask, cost_per_metre
 
 
 class Controller:
-    """Set up once per artifact (OSQP-style), then call :meth:`step` every Δ.
+    """Set up once per artifact (OSQP-style), then call :meth:`step` every Δ (or every
+    ``replan_s``).
 
-    ``budget_us`` / ``chunk_size`` / ``obstacle_margin_m`` override the artifact's values. The
-    cloud is evaluated in chunks of ``chunk_size`` points (cheapest paths first); when the
-    budget is spent after a chunk, the best point so far is returned with status
-    BUDGET_EXCEEDED. A path is masked when it comes within radius + ``obstacle_margin_m``
-    of an obstacle (the margin leaves room to turn away at the next step; it is dropped,
-    with a message, only when no path keeps it).
+    ``budget_us`` / ``chunk_size`` / ``obstacle_margin_m`` / ``replan_s`` override the
+    artifact's values. The whole step (validation, obstacle mask, detour costs, evaluation)
+    runs against one deadline, t0 + ``budget_us``: obstacles are masked nearest first and the
+    deadline is checked before each one; the cloud is evaluated in one pass when the time left
+    allows it (the common case: no per-chunk overhead), else in chunks of ``chunk_size``
+    points, each started only if its measured time still fits. Whatever was cut short gives
+    BUDGET_EXCEEDED with the best decision so far; a step past its budget is never OK. The
+    cloud is stored in a coarse-to-fine order (farthest-point), so any prefix of chunks covers
+    the attainable set evenly.
+
+    A path is masked when it comes within radius + ``obstacle_margin_m`` of an obstacle (the
+    margin leaves room to turn away at the next step); the margin is dropped only when no
+    path keeps it (status MARGIN_RELAXED). On-line obstacles also add a detour cost to the
+    points whose straight line to the target they cross (:class:`~asmpc.online.obstacles.DetourCost`),
+    so the vehicle turns away while margin-keeping paths still exist. A path that enters the
+    target set part-way is scored by its running cost up to entry (V = 0 there, as in the
+    DP) and the decision lasts until entry only (``Decision.duration_s``).
     """
 
     def __init__(self, tables: Tables, budget_us: float | None = None, chunk_size: int | None = None,
-                 obstacle_margin_m: float | None = None):
+                 obstacle_margin_m: float | None = None, replan_s: float | None = None,
+                 detour_slack_m: float | None = None, detours: bool = True):
         self.tables = tables
         self.obstacle_margin_m = float(tables.obstacle_margin_m if obstacle_margin_m is None else obstacle_margin_m)
         self.budget_us = float(tables.budget_us if budget_us is None else budget_us)
         self.chunk_size = int(tables.chunk_size if chunk_size is None else chunk_size)
+        if not (self.budget_us > 0 and math.isfinite(self.budget_us)):
+            raise ValueError(f"budget_us must be a positive number of microseconds, got {budget_us!r}")
+        if self.chunk_size < 1:
+            raise ValueError(f"chunk_size must be >= 1, got {chunk_size!r}")
+        if not (self.obstacle_margin_m >= 0 and math.isfinite(self.obstacle_margin_m)):
+            raise ValueError(f"obstacle_margin_m must be >= 0, got {obstacle_margin_m!r}")
+        # detours are planned around radius + margin + slack: aiming exactly at the margin
+        # leaves no cloud path that keeps it one step later
+        self.detours = bool(detours)                 # False: mask only (V alone is the cost to go)
+        self.detour_slack_m = float(self.obstacle_margin_m if detour_slack_m is None else detour_slack_m)
+        if not (self.detour_slack_m >= 0 and math.isfinite(self.detour_slack_m)):
+            raise ValueError(f"detour_slack_m must be >= 0, got {detour_slack_m!r}")
         self._interp = SimplexInterpolator(tables.grid, np)      # single-point queries (value())
         self._Vp = self._interp.pad(tables.V)
-        # the step's evaluator: halo-padded V, preallocated buffers, cloud in chunks
-        reach = se2_grid_bounds(tables.grid, tables.cloud_points)
-        self._halo = HaloTable(tables.grid, tables.V, *reach)
-        self._values = CloudValues(self._halo, tables.cloud_points, tables.cloud_cost, *reach,
-                                   chunk_size=self.chunk_size)
         self._VTp = None if tables.V_T is None else [self._interp.pad(v) for v in tables.V_T]
-        self._cost = np.ascontiguousarray(tables.cloud_cost)
-        self._px = np.ascontiguousarray(tables.cloud_paths[:, :, 0])
-        self._py = np.ascontiguousarray(tables.cloud_paths[:, :, 1])
-        # path samples after the start, sample-major (S-1, N), their |p|², buffers (see _mask)
-        self._px1, self._py1 = np.ascontiguousarray(self._px[:, 1:].T), np.ascontiguousarray(self._py[:, 1:].T)
-        self._q1 = self._px1 ** 2 + self._py1 ** 2
-        self._d2, self._d2_tmp = np.empty_like(self._q1), np.empty_like(self._q1)
+        # the cloud in coarse-to-fine order; Decision.index maps back to the artifact's order
+        order = coarse_to_fine_order(tables.cloud_points)
+        self._order = order
+        pts = np.ascontiguousarray(tables.cloud_points[order])
+        paths = tables.cloud_paths[order]
+        self._paths = paths
+        self._controls = tables.cloud_controls[order]
+        self._cost = np.ascontiguousarray(tables.cloud_cost[order])
         self._n = len(self._cost)
-        self._reach = float(np.sqrt(self._px ** 2 + self._py ** 2).max())
+        for a in (self._paths, self._controls, self._cost):
+            a.setflags(write=False)              # decisions hand out views: nobody may edit them
+        # the step's evaluator: halo-padded V, preallocated buffers; one pass or chunks
+        reach = se2_grid_bounds(tables.grid, pts)
+        self._halo = HaloTable(tables.grid, tables.V, *reach)
+        self._full = CloudValues(self._halo, pts, self._cost, *reach, chunk_size=self._n)
+        self._parts = CloudValues(self._halo, pts, self._cost, *reach, chunk_size=self.chunk_size)
+        self._full_ns = 50_000.0                 # running estimates of the evaluation [ns]
+        self._chunk_ns = 50_000.0
+        # path samples after the start, sample-major (S-1, N), their |p|², shared buffers
+        px1 = np.ascontiguousarray(paths[:, 1:, 0].T)
+        py1 = np.ascontiguousarray(paths[:, 1:, 1].T)
+        th1 = np.ascontiguousarray(paths[:, 1:, 2].T)
+        q1 = px1 ** 2 + py1 ** 2
+        buf = (np.empty_like(q1), np.empty_like(q1))
+        self._pathmask = PathMask(px1, py1, q1, buf)
+        self._reach = self._pathmask.reach
+        samples = paths.shape[1]
+        self._sample_s = tables.delta_s / (samples - 1)
+        cum = path_running_cost(self._controls, tables.attrs.get("/value", {}).get("running_cost_json", "{}"),
+                                tables.segment_s, samples, self._cost)
+        tgt = tables.target or {}
+        self._entry = TargetEntry(px1, py1, th1, q1, cum, self._sample_s,
+                                  float(tgt.get("position_tolerance_m", 0.0)) if tgt.get("kind") == "pose" else 0.0,
+                                  float(tgt.get("heading_tolerance_rad", 0.0)) if tgt.get("kind") == "pose" else 0.0,
+                                  buf)
+        tol_p = self._entry.tol_p
+        self._detour = DetourCost(paths[:, -1, 0], paths[:, -1, 1], paths[:, -1, 2], self._reach,
+                                  cost_per_metre(tables.grid, tables.V, tables.v_max, tol_p))
+        rp = getattr(tables, "replan_s", None) if replan_s is None else replan_s
+        self.replan_s = float(tables.delta_s if rp is None or rp == 0 else rp)
+        k = self.replan_s / self._sample_s
+        if not (self._sample_s - 1e-12 <= self.replan_s <= tables.delta_s + 1e-9) or abs(k - round(k)) > 1e-6:
+            raise ValueError(f"replan_s = {self.replan_s} s: expected a multiple of the path sample time "
+                             f"{self._sample_s:.6g} s, at most Δ = {tables.delta_s} s")
+        self._replan_k = int(round(k))                # path sample at which a replanned decision ends
         self._grid_bounds = GridBounds(tables.grid)
         self._v_max = tables.v_max
         self._nan3 = np.full(3, np.nan)
@@ -68,6 +128,11 @@ class Controller:
         self._map = np.zeros((3, 4))          # body-frame [d; 1] -> grid units, filled per step
         self._map[2, 2] = self._inv[2]
 
+    @property
+    def cost_per_m(self) -> float:
+        """V's cost per metre used for detours around on-line obstacles [cost units / m]."""
+        return self._detour.cost_per_m
+
     # ------------------------------------------------------------------ helpers
     @staticmethod
     def _world(state, dx, dy, dth):
@@ -75,10 +140,21 @@ class Controller:
         c, s = math.cos(state[2]), math.sin(state[2])
         return np.array([state[0] + c * dx - s * dy, state[1] + s * dx + c * dy, _wrap(state[2] + dth)])
 
-    def _fallback(self, status, t0, state=None, message=""):
-        fp = self.tables.fallback_point
+    def _fallback(self, status, t0, state=None, message="", escape_from=None):
+        """The documented fallback (see :class:`Decision`). With ``escape_from`` (obstacles
+        (k, 3) that contain the vehicle or are in reach): the cloud path whose end point is
+        clearest of them, ties broken by the clearance along the path (artifact order)."""
+        tb = self.tables
+        if escape_from is not None and state is not None:
+            along, end = path_clearance(tb.cloud_paths, state, escape_from)
+            i = int(np.lexsort((-along, -end))[0])
+            pred = self._world(state, *tb.cloud_points[i].tolist())
+            return Decision(tb.cloud_controls[i], tb.segment_s, pred, math.inf, i, status,
+                            (time.perf_counter_ns() - t0) / 1e3, 0,
+                            f"{message}; flying the path that ends clearest ({end[i]:.3g} m)")
+        fp = tb.fallback_point
         pred = self._world(state, fp[0], fp[1], fp[2]) if state is not None else self._nan3.copy()
-        return Decision(self.tables.fallback_controls.copy(), self.tables.segment_s, pred, math.inf, -1,
+        return Decision(tb.fallback_controls.copy(), tb.segment_s, pred, math.inf, -1,
                         status, (time.perf_counter_ns() - t0) / 1e3, 0, message)
 
     _pose = staticmethod(as_pose)
@@ -89,65 +165,27 @@ class Controller:
         return [(target[0] + ct * cx - st * cy, target[1] + st * cx + ct * cy, r)
                 for cx, cy, r in self.tables.compiled_obstacles]
 
-    def _mask(self, s, obs, margin):
-        """One pass over the obstacles in reach. Returns None when none is in reach (nothing
-        to mask: the step runs unmasked), else (kept, hit, clearance): ``kept`` marks paths
-        that come within radius + margin (or, for a vehicle already inside the margin,
-        closer than it is now), ``hit`` paths that enter an obstacle, and ``clearance()``
-        gives every path's smallest and end clearance [m] (computed only when needed). The
-        start sample is left out: where the vehicle already is is no choice.
-
-        Per obstacle centre b (body frame), |p - b|² - |b|² = |p|² - 2 p·b over every sample
-        in four in-place passes on preallocated sample-major buffers, then its minimum over
-        samples; the tests compare that with r² - |b|² and (r + keep)² - |b|²."""
-        cb, sb = math.cos(s[2]), math.sin(s[2])
-        blocked = hit = None
-        found = []
-        d2, tmp = self._d2, self._d2_tmp
-        for ox, oy, r in obs.tolist():        # Python floats: cheap scalar arithmetic
-            bx = cb * (ox - s[0]) + sb * (oy - s[1])
-            by = -sb * (ox - s[0]) + cb * (oy - s[1])
-            dist = math.hypot(bx, by)
-            if dist > r + margin + self._reach:
-                continue                      # out of reach of every path
-            np.multiply(self._px1, -2.0 * bx, out=d2)
-            np.add(d2, self._q1, out=d2)
-            np.multiply(self._py1, -2.0 * by, out=tmp)
-            np.add(d2, tmp, out=d2)
-            low = d2.min(axis=0)
-            b2 = bx * bx + by * by
-            # keep the margin; already inside it, at least do not come any closer
-            keep_r = r + min(margin, dist - r)
-            inside = low <= r * r - b2
-            near = (low < keep_r * keep_r - b2) if keep_r > 0.0 else inside
-            if blocked is None:
-                blocked, hit = near | inside, inside
-            else:
-                blocked |= near
-                blocked |= inside
-                hit |= inside
-            found.append((low, bx, by, r))
-        if not found:
+    def _mask(self, s, obs, margin, deadline_ns=math.inf):
+        """Masks for the obstacles ``obs`` (k, 3), world frame, nearest first until
+        ``deadline_ns``: None when none is in reach (the step runs unmasked), else
+        (blocked, hit, clearance, done, in_reach) — see :meth:`PathMask.mask`; the arrays are
+        in the controller's (coarse-to-fine) cloud order."""
+        near = self._pathmask.in_reach(s, obs, margin)
+        if not near:
             return None
+        blocked, hit, clearance, done = self._pathmask.mask(near, margin, deadline_ns)
+        return blocked, hit, clearance, done, len(near)
 
-        def clearance():
-            along = np.full(self._n, math.inf)
-            end = np.full(self._n, math.inf)
-            for low, bx, by, r in found:
-                np.minimum(along, np.sqrt(np.maximum(low + (bx * bx + by * by), 0.0)) - r, out=along)
-                np.minimum(end, np.hypot(self._px1[-1] - bx, self._py1[-1] - by) - r, out=end)
-            return along, end
-        return blocked, hit, clearance
-
-    def _least_bad(self, t0, s, clearance):
+    def _least_bad(self, t0, s, clearance, status=Status.ALL_BLOCKED, message=None):
         """Every path enters an obstacle: fly the one that stays clearest, ties broken by the
         clearance of its end point (documented fallback)."""
         along, end = clearance()
         i = int(np.lexsort((-end, -along))[0])
-        pred = self._world(s, *self.tables.cloud_points[i].tolist())
-        return Decision(self.tables.cloud_controls[i], self.tables.segment_s, pred, math.inf, i, Status.ALL_BLOCKED,
+        pred = self._world(s, *self._paths[i, -1].tolist())
+        return Decision(self._controls[i], self.tables.segment_s, pred, math.inf, int(self._order[i]), status,
                         (time.perf_counter_ns() - t0) / 1e3, self._n,
-                        f"every cloud path enters an obstacle; flying the clearest ({along[i]:.2f} m)")
+                        message or f"every cloud path enters an obstacle; flying the clearest ({along[i]:.2f} m)",
+                        duration_s=self.tables.delta_s)
 
     relative_pose = staticmethod(relative_pose)
 
@@ -155,57 +193,84 @@ class Controller:
         return self._grid_bounds.contains(e)
 
     def value(self, state, target, time_to_go_s: float | None = None) -> float:
-        """Interpolated V at ``state`` for ``target`` (NaN if invalid or outside the table).
+        """Interpolated V at ``state`` for ``target`` (NaN if invalid or outside the table; never raises).
 
         For finite-horizon tables ``time_to_go_s`` picks V_T at that time to go (a multiple
         of Δ; default: the full horizon T); otherwise it must be None.
         """
-        s, t = self._pose(state), self._pose(target)
-        if s is None or t is None:
-            return math.nan
-        e = self.relative_pose(s, t)
-        if not self._in_table(e):
-            return math.nan
-        table = self._Vp
-        tb = self.tables
-        if tb.V_T is not None:
-            j = len(tb.times_s) - 1 if time_to_go_s is None else int(np.argmin(np.abs(tb.times_s - time_to_go_s)))
-            if time_to_go_s is not None and abs(tb.times_s[j] - time_to_go_s) > 1e-9:
+        try:                      # never raises: NaN for anything it cannot answer
+            s, t = self._pose(state), self._pose(target)
+            if s is None or t is None:
                 return math.nan
-            table = self._VTp[j]
-        elif time_to_go_s is not None:
+            e = self.relative_pose(s, t)
+            if not self._in_table(e):
+                return math.nan
+            table = self._Vp
+            tb = self.tables
+            if tb.V_T is not None:
+                j = len(tb.times_s) - 1 if time_to_go_s is None else int(np.argmin(np.abs(tb.times_s - time_to_go_s)))
+                if time_to_go_s is not None and abs(tb.times_s[j] - time_to_go_s) > 1e-9:
+                    return math.nan
+                table = self._VTp[j]
+            elif time_to_go_s is not None:
+                return math.nan
+            return float(self._interp(table, np.array(e, dtype=float).reshape(3, 1))[0])
+        except Exception:
             return math.nan
-        return float(self._interp(table, np.array(e, dtype=float).reshape(3, 1))[0])
 
     # ------------------------------------------------------------------ the step
     def step(self, state, target, obstacles=()) -> Decision:
         """One AS-MPC decision for ``state`` = (x, y, θ) towards ``target`` = (x, y, θ) [m, rad].
 
-        ``obstacles``: iterable of circles (x, y, radius) [m] in the world frame, known now.
+        ``obstacles``: None or any iterable of circles (x, y, radius) [m] in the world frame,
+        known now. What is accepted is defined in :mod:`asmpc.online.inputs`; anything else
+        gets INVALID_STATE / INVALID_TARGET / INVALID_OBSTACLES. Never raises (an Exception
+        inside gives INTERNAL_ERROR; KeyboardInterrupt / SystemExit pass through).
         """
         t0 = time.perf_counter_ns()
         try:
             return self._step(t0, state, target, obstacles)
         except Exception as exc:   # the control loop must never see an exception
-            s = self._pose(state)
-            return self._fallback(Status.INTERNAL_ERROR, t0, s, f"{type(exc).__name__}: {exc}")
+            try:                   # nothing here may raise either: parse_pose never does
+                try:
+                    msg = f"{type(exc).__name__}: {exc}"[:300]
+                except Exception:  # an exception whose __str__ raises
+                    msg = type(exc).__name__
+                try:
+                    return self._fallback(Status.INTERNAL_ERROR, t0, parse_pose(state)[0], msg)
+                except Exception:  # the prediction failed too: the fallback without one
+                    return self._fallback(Status.INTERNAL_ERROR, t0, None, msg)
+            except Exception:      # even the artifact's fallback cannot be read: no control
+                return Decision(np.zeros((0, 2)), math.nan, np.full(3, math.nan), math.inf, -1,
+                                Status.INTERNAL_ERROR, (time.perf_counter_ns() - t0) / 1e3, 0,
+                                "internal error; the fallback could not be built either")
 
     def _step(self, t0, state, target, obstacles):
-        s = self._pose(state)
-        if s is None:
-            return self._fallback(Status.INVALID_STATE, t0, None, f"state must be 3 finite numbers, got {state!r}")
-        t = self._pose(target)
-        if t is None:
-            return self._fallback(Status.INVALID_TARGET, t0, s, f"target must be 3 finite numbers, got {target!r}")
-        obs = None
-        if obstacles is not None and len(obstacles):
-            try:
-                obs = np.asarray(obstacles, dtype=float).reshape(-1, 3)
-            except (TypeError, ValueError):
-                obs = None
-            if obs is None or not np.all(np.isfinite(obs)) or np.any(obs[:, 2] < 0):
-                return self._fallback(Status.INVALID_OBSTACLES, t0, s,
-                                      "obstacles must be finite (x, y, radius >= 0) triples")
+        s, why = parse_pose(state)              # asmpc/online/inputs.py: never raises
+        if why is not None:
+            return self._fallback(Status.INVALID_STATE, t0, None,
+                                  f"state must be 3 real finite numbers (x, y, heading): {why}")
+        t, why = parse_pose(target)
+        if why is not None:
+            return self._fallback(Status.INVALID_TARGET, t0, s,
+                                  f"target must be 3 real finite numbers (x, y, heading): {why}")
+        obs, why = parse_obstacles(obstacles)   # None or float64 (k, 3)
+        if why is not None:
+            return self._fallback(Status.INVALID_OBSTACLES, t0, s,
+                                  f"obstacles must be an iterable of (x, y, radius >= 0) triples of real "
+                                  f"finite numbers: {why}")
+        if obs is not None:
+            # far centres dropped or made local (nothing below can overflow); inside = contains s
+            reach = self._reach + self.obstacle_margin_m + 1.0
+            obs, inside = local_obstacles(s, obs, reach)
+            if inside:
+                i, d, r = inside[0]
+                near = [o for o in obs.tolist() if math.hypot(o[0] - s[0], o[1] - s[1]) - o[2] <= reach]
+                return self._fallback(Status.INSIDE_OBSTACLE, t0, s,
+                                      f"the vehicle is inside obstacle {i} ({r - d:.3g} m from its edge)",
+                                      escape_from=near)
+        deadline = t0 + self.budget_us * 1e3
+        online = obs                               # obstacles known on line (not compiled into V)
         if self.tables.compiled_obstacles:
             # compiled obstacles move with the target; paths through them are masked too
             world = np.asarray(self.compiled_obstacles_world(t), float).reshape(-1, 3)
@@ -222,37 +287,139 @@ class Controller:
         A[0, 0], A[0, 1], A[0, 3] = c * kx, -sn * kx, (ex - self._lo[0]) * kx
         A[1, 0], A[1, 1], A[1, 3] = sn * ky, c * ky, (ey - self._lo[1]) * ky
         A[2, 3] = (eth - self._lo[2]) * kt
-        self._values.set_map(A)
-        blocked, relaxed = None, False
+        # the target in the body frame (b = R(-θ)(p_t - p))
+        cb, sb = math.cos(s[2]), math.sin(s[2])
+        tx = cb * (t[0] - s[0]) + sb * (t[1] - s[1])
+        ty = -sb * (t[0] - s[0]) + cb * (t[1] - s[1])
+        margin = self.obstacle_margin_m
+        blocked, relaxed, kept, cut = None, False, margin, []
         if obs is not None:
-            masked = self._mask(s, obs, self.obstacle_margin_m)
+            masked = self._mask(s, obs, margin, deadline)
             if masked is not None:
-                blocked, hit, clearance = masked
-                if blocked.all() and self.obstacle_margin_m > 0:
-                    blocked, relaxed = hit, True                  # keep the radius, drop the margin
+                blocked, hit, clearance, done, in_reach = masked
+                if done < in_reach:
+                    cut.append(f"{done} of {in_reach} obstacles in reach masked")
+                if blocked.all() and margin > 0:
+                    # keep as much of the margin as some path can: halve it twice, then the radius
+                    relaxed = True
+                    for keep in (0.5 * margin, 0.25 * margin):
+                        b = self._pathmask.blocked_with(keep)
+                        if not b.all():
+                            blocked, kept = b, keep
+                            break
+                    else:
+                        blocked, kept = hit, 0.0
                 if blocked.all():
+                    if cut:
+                        return self._least_bad(t0, s, clearance, Status.BUDGET_EXCEEDED,
+                                               f"budget {self.budget_us:.0f} us: {cut[0]}; every masked path "
+                                               "enters an obstacle; flying the clearest")
                     return self._least_bad(t0, s, clearance)
-        budget_ns = self.budget_us * 1e3
-        best_j, best_i, evaluated, status = math.inf, -1, 0, Status.OK
-        for chunk, (lo, hi) in enumerate(self._values.bounds):
-            j = self._values.values(chunk)
+        penalty = None
+        if self.detours and online is not None and len(online) and self._detour.cost_per_m > 0:
+            penalty = self._detours(s, online, margin, tx, ty, deadline, cut)
+        # finishing inside the horizon: paths that enter the target set part-way
+        entries = None
+        if self._entry.enabled() and self._entry.in_reach(tx, ty):
+            entries = self._entry.entries(tx, ty, _wrap(phi))
+            if not len(entries[0]):
+                entries = None
+        best_j, best_i, evaluated = self._evaluate(deadline, blocked, penalty, cut)
+        best_k = None
+        if entries is not None:
+            paths, ks, costs = entries
+            if blocked is not None:
+                free = ~blocked[paths]
+                paths, ks, costs = paths[free], ks[free], costs[free]
+            if len(paths):
+                e = int(np.argmin(costs))
+                if costs[e] <= best_j:
+                    best_j, best_i, best_k = float(costs[e]), int(paths[e]), int(ks[e])
+        if best_i < 0 or not math.isfinite(best_j):
+            return self._fallback(Status.UNREACHABLE, t0, s, "no cloud point has a finite value")
+        if best_k is None and best_j - self._cost[best_i] - (0.0 if penalty is None else penalty[best_i]) >= self._v_max:
+            return self._fallback(Status.UNREACHABLE, t0, s, "no cloud point can reach the target (V = v_max)")
+        k = self._replan_k if best_k is None else min(best_k, self._replan_k)
+        duration = k * self._sample_s
+        segs = min(len(self._controls[best_i]), int(math.ceil(duration / self.tables.segment_s - 1e-9)))
+        pred = self._world(s, *self._paths[best_i, k].tolist())
+        elapsed = (time.perf_counter_ns() - t0) / 1e3
+        if elapsed > self.budget_us and not cut:
+            cut.append(f"step took {elapsed:.0f} us")
+        status = Status.BUDGET_EXCEEDED if cut else (Status.MARGIN_RELAXED if relaxed else Status.OK)
+        msg = "; ".join(([f"budget {self.budget_us:.0f} us: " + ", ".join(cut)] if cut else []) +
+                        ([f"clearance margin {margin} m relaxed to {kept:g} m: no path kept it"] if relaxed else []) +
+                        ([f"enters the target after {duration:.2f} s"] if best_k is not None and best_k == k else []))
+        return Decision(self._controls[best_i][:segs], self.tables.segment_s, pred, best_j, int(self._order[best_i]),
+                        status, elapsed, evaluated, msg, duration_s=duration, margin_relaxed=relaxed)
+
+    def _detours(self, s, online, margin, tx, ty, deadline, cut):
+        """Detour costs (N,) around the on-line obstacles that cross the way to the target,
+        nearest first while the deadline allows; None when none crosses it."""
+        det = self._detour
+        cb, sb = math.cos(s[2]), math.sin(s[2])
+        pen, done, todo = None, 0, 0
+        rows = online.tolist() if len(online) <= 64 else online[self._on_the_way(s, online, margin, tx, ty)].tolist()
+        for ox, oy, r in rows:
+            dx, dy = ox - s[0], oy - s[1]
+            bx, by = cb * dx + sb * dy, -sb * dx + cb * dy
+            R = r + margin + self.detour_slack_m
+            if not det.relevant(bx, by, R, tx, ty):
+                continue
+            todo += 1
+            if time.perf_counter_ns() + det.pass_ns + self._full_ns > deadline:
+                continue
+            if pen is None:
+                det.penalty.fill(0.0)
+                pen = det.penalty
+            det.add(bx, by, R, tx, ty)
+            done += 1
+        if done < todo:
+            cut.append(f"detours around {done} of {todo} obstacles on the way")
+        return pen
+
+    def _on_the_way(self, s, online, margin, tx, ty):
+        """Vectorised pre-filter for many obstacles: indices near the segment vehicle -> target,
+        nearest first."""
+        wx, wy = s[0] + math.cos(s[2]) * tx - math.sin(s[2]) * ty, s[1] + math.sin(s[2]) * tx + math.cos(s[2]) * ty
+        vx, vy = wx - s[0], wy - s[1]
+        L2 = vx * vx + vy * vy
+        ox, oy = online[:, 0] - s[0], online[:, 1] - s[1]
+        u = np.clip((ox * vx + oy * vy) / max(L2, 1e-300), 0.0, 1.0)
+        gap = np.hypot(ox - u * vx, oy - u * vy) - online[:, 2]
+        idx = np.flatnonzero(gap < margin + self.detour_slack_m + self._reach)
+        return idx[np.argsort(np.hypot(ox[idx], oy[idx]) - online[idx, 2], kind="stable")]
+
+    def _evaluate(self, deadline, blocked, penalty, cut):
+        """cost + V (+ detour) at the cloud points, masked; one pass if the time left allows it,
+        else chunk by chunk while each chunk's measured time fits. Returns (J, index, points)."""
+        now = time.perf_counter_ns()
+        if now + 1.5 * self._full_ns <= deadline:
+            parts = [(self._full, 0, (0, self._n))]
+        else:
+            parts = [(self._parts, k, b) for k, b in enumerate(self._parts.bounds)]
+        best_j, best_i, evaluated = math.inf, -1, 0
+        values = None
+        for cv, chunk, (lo, hi) in parts:
+            start = time.perf_counter_ns()
+            if evaluated and start + self._chunk_ns > deadline:
+                cut.append(f"{evaluated} of {self._n} points evaluated")
+                break
+            if cv is not values:
+                cv.set_map(self._map)
+                values = cv
+            j = cv.values(chunk)
+            if penalty is not None:
+                np.add(j, penalty[lo:hi], out=j)
             if blocked is not None:
                 np.copyto(j, math.inf, where=blocked[lo:hi])
             k = int(j.argmin())
             if j[k] < best_j:
                 best_j, best_i = float(j[k]), lo + k
             evaluated = hi
-            if hi < self._n and time.perf_counter_ns() - t0 > budget_ns:
-                status = Status.BUDGET_EXCEEDED
-                break
-        if best_i < 0 or not math.isfinite(best_j):
-            return self._fallback(Status.UNREACHABLE, t0, s, "no cloud point has a finite value")
-        if best_j - self._cost[best_i] >= self._v_max:
-            return self._fallback(Status.UNREACHABLE, t0, s, "no cloud point can reach the target (V = v_max)")
-        pred = self._world(s, *self.tables.cloud_points[best_i].tolist())
-        elapsed = (time.perf_counter_ns() - t0) / 1e3
-        msg = "" if status is Status.OK else f"budget {self.budget_us:.0f} us spent after {evaluated} points"
-        if relaxed:
-            msg = (msg + "; " if msg else "") + f"clearance margin {self.obstacle_margin_m} m relaxed: no path kept it"
-        return Decision(self.tables.cloud_controls[best_i], self.tables.segment_s, pred, best_j, best_i,
-                        status, elapsed, evaluated, msg)
+            took = time.perf_counter_ns() - start
+            if cv is self._full:
+                self._full_ns = 0.9 * self._full_ns + 0.1 * took
+            else:
+                self._chunk_ns = 0.9 * self._chunk_ns + 0.1 * took
+        return best_j, best_i, evaluated

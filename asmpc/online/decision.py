@@ -9,12 +9,15 @@ import numpy as np
 
 
 class Status(str, enum.Enum):
-    """Outcome of a step. Anything but OK / BUDGET_EXCEEDED carries the fallback decision."""
-    OK = "ok"                              # best cloud point chosen
-    BUDGET_EXCEEDED = "budget_exceeded"    # budget ran out: best of the points evaluated so far
-    INVALID_STATE = "invalid_state"        # state has the wrong shape or is NaN / infinite
-    INVALID_TARGET = "invalid_target"      # target has the wrong shape or is NaN / infinite
-    INVALID_OBSTACLES = "invalid_obstacles"  # obstacles not a list of finite (x, y, r >= 0)
+    """Outcome of a step. Anything but OK / BUDGET_EXCEEDED / MARGIN_RELAXED carries the
+    fallback decision."""
+    OK = "ok"                              # best cloud point chosen, within the budget
+    BUDGET_EXCEEDED = "budget_exceeded"    # budget ran out: best of the points / obstacles processed so far
+    MARGIN_RELAXED = "margin_relaxed"      # no path kept the clearance margin: best path clear of the radii
+    INVALID_STATE = "invalid_state"        # state is not 3 real finite numbers (see online/inputs.py)
+    INVALID_TARGET = "invalid_target"      # target is not 3 real finite numbers
+    INVALID_OBSTACLES = "invalid_obstacles"  # obstacles not an iterable of finite (x, y, r >= 0) triples
+    INSIDE_OBSTACLE = "inside_obstacle"    # the vehicle is inside an on-line obstacle: the escape path is flown
     OUT_OF_TABLE = "out_of_table"          # state relative to target is outside the value grid
     ALL_BLOCKED = "all_blocked"            # every cloud path enters an obstacle: the clearest is flown
     UNREACHABLE = "unreachable"            # every remaining point has V = v_max
@@ -34,7 +37,11 @@ class Decision:
     ``runtime.fallback_control`` held for Δ; the unicycle default is straight ahead at the
     minimum speed) with the status saying why. Except ALL_BLOCKED: there the cloud path with
     the largest clearance to the obstacles is flown (``index`` >= 0, ``value`` inf), since
-    "straight ahead" would drive into what blocked every path.
+    "straight ahead" would drive into what blocked every path. And INSIDE_OBSTACLE (the
+    vehicle is closer than r to the centre of an on-line obstacle): the cloud path whose end
+    point is clearest of every obstacle in reach (largest smallest distance-to-edge), ties
+    broken by the clearance along the path, is flown (``index`` >= 0, ``value`` inf): the
+    quickest way out, where straight ahead may go deeper.
     """
     controls: np.ndarray
     segment_s: float
@@ -45,7 +52,17 @@ class Decision:
     elapsed_us: float
     evaluated: int = 0
     message: str = ""
+    duration_s: float | None = None       # how long to apply ``controls`` [s]; None: all of them
+    margin_relaxed: bool = False           # the obstacle margin was dropped for this decision
+
+    @property
+    def hold_s(self) -> float:
+        """Time to apply the decision before the next step [s]: ``duration_s``, or every
+        segment of ``controls``. Shorter than Δ when the chosen path enters the target set
+        part-way (only the controls up to entry are kept) or when the controller replans
+        every ``replan_s`` < Δ. Control j applies over [j, j + 1) × segment_s, cut at hold_s."""
+        return float(len(self.controls) * self.segment_s if self.duration_s is None else self.duration_s)
 
     @property
     def is_fallback(self) -> bool:
-        return self.status not in (Status.OK, Status.BUDGET_EXCEEDED)
+        return self.status not in (Status.OK, Status.BUDGET_EXCEEDED, Status.MARGIN_RELAXED)

@@ -11,6 +11,7 @@ at the time limit.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -47,6 +48,8 @@ class MissionResult:
     statuses: dict
     log: dict = field(repr=False)           # column -> array, one row per simulation sample
     records: list = field(repr=False, default_factory=list)
+    stop_reason: str = ""                   # why the loop stopped early ("" : reached or time limit)
+    margin_relaxed_steps: int = 0           # decisions for which the obstacle margin was dropped
 
 
 def _errors(x, target):
@@ -55,9 +58,11 @@ def _errors(x, target):
     return pos, head
 
 
-def run_mission(controller, model, running_cost, scenario) -> MissionResult:
+def run_mission(controller, model, running_cost, scenario, *, max_wall_s: float | None = None) -> MissionResult:
     """Run ``scenario`` (ScenarioConfig) with ``controller`` on ``model``; never raises on
-    controller trouble (fallback decisions are applied and counted in ``statuses``)."""
+    controller trouble (fallback decisions are applied and counted in ``statuses``).
+    ``max_wall_s``: wall-clock guard, checked once per control step; past it the mission stops
+    with ``reached`` False and ``stop_reason`` saying why."""
     target = np.asarray(scenario.target, float)
     x = np.asarray(scenario.start, float)
     n = len(x)
@@ -80,17 +85,26 @@ def run_mission(controller, model, running_cost, scenario) -> MissionResult:
     records, step_us, statuses = [], [], {}
     reached = _errors(x, target)[0] <= scenario.position_tolerance_m and \
         _errors(x, target)[1] <= scenario.heading_tolerance_rad
-    steps = 0
+    steps = relaxed_steps = 0
+    wall0, stop_reason = time.monotonic(), ""
     while not reached and t < scenario.time_limit_s - 1e-9:
+        if max_wall_s is not None and time.monotonic() - wall0 > max_wall_s:
+            stop_reason = f"wall-clock limit of {max_wall_s:g} s reached at simulated t = {t:.2f} s"
+            break
         sample = x + s_std * rng.standard_normal(n)
         d = controller.step(sample, target, obstacles)
         steps += 1
         step_us.append(d.elapsed_us)
         statuses[d.status.value] = statuses.get(d.status.value, 0) + 1
         records.append(StepRecord(t, sample, d.index, d.value, d.predicted_state, d.status.value, d.elapsed_us))
-        n_sub = max(1, int(round(d.segment_s / dt)))
-        h = d.segment_s / n_sub
-        for u in d.controls:
+        relaxed_steps += int(getattr(d, "margin_relaxed", False))
+        hold = d.hold_s if hasattr(d, "hold_s") else len(d.controls) * d.segment_s
+        for j, u in enumerate(d.controls):
+            seg = min(d.segment_s, hold - j * d.segment_s)    # the last segment may be cut (entry, replan)
+            if not seg > 1e-12:
+                break
+            n_sub = max(1, int(round(seg / dt)))
+            h = seg / n_sub
             for _ in range(n_sub):
                 z = rk4_step(aug, np.concatenate([x, [0.0]]), u, h, np)
                 x = z[:n] + p_std * math.sqrt(h) * rng.standard_normal(n)
@@ -117,9 +131,9 @@ def run_mission(controller, model, running_cost, scenario) -> MissionResult:
                 break
     pe, he = _errors(x, target)
     us = np.asarray(step_us, float)
-    return MissionResult(reached=reached, final_position_error_m=pe, final_heading_error_rad=he, steps=steps,
+    return MissionResult(stop_reason=stop_reason, reached=reached, final_position_error_m=pe, final_heading_error_rad=he, steps=steps,
                          sim_time_s=t, realized_cost=float(cost), predicted_cost=float(predicted),
                          collisions=collisions, min_clearance_m=clearance, step_us=us,
                          budget_us=controller.budget_us, overruns=int(np.sum(us > controller.budget_us)),
-                         statuses=statuses, log={k: np.asarray(v, float) for k, v in rows.items()},
+                         statuses=statuses, margin_relaxed_steps=relaxed_steps, log={k: np.asarray(v, float) for k, v in rows.items()},
                          records=records)

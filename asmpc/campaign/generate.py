@@ -1,0 +1,115 @@
+"""Run i of a campaign: a complete mission drawn from ``default_rng([seed, i])`` alone."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from asmpc.config import NoiseConfig, Obstacle
+from asmpc.campaign.spec import Campaign, ObstacleSpec
+
+
+def _compose(T, rel):
+    """World pose of ``rel`` given in the frame of the world pose ``T``."""
+    c, s = math.cos(T[2]), math.sin(T[2])
+    th = (T[2] + rel[2] + math.pi) % (2 * math.pi) - math.pi
+    return (T[0] + c * rel[0] - s * rel[1], T[1] + s * rel[0] + c * rel[1], th)
+
+
+def _uniform(rng, lo_hi):
+    lo, hi = lo_hi
+    return float(lo) if lo == hi else float(rng.uniform(lo, hi))
+
+
+def _obstacles(rng, spec: ObstacleSpec, start_rel, margin: float, tol_p: float, fixed_rel):
+    """Random circles in the target frame that keep start and target clear (by the margin plus
+    ``clear_m``) and keep ``min_gap_m`` between each other; a circle that cannot be placed in
+    200 tries is left out."""
+    count = int(rng.integers(spec.count[0], spec.count[1] + 1))
+    sx, sy = start_rel[0], start_rel[1]
+    L = math.hypot(sx, sy)
+    nx, ny = (-sy / L, sx / L) if L > 0 else (0.0, 1.0)
+    out = []
+    for _ in range(count):
+        for _try in range(200):
+            r = _uniform(rng, spec.radius_m)
+            if spec.placement == "line":
+                f = _uniform(rng, spec.along)
+                lat = _uniform(rng, spec.lateral_m)
+                cx, cy = (1 - f) * sx + lat * nx, (1 - f) * sy + lat * ny
+            else:
+                m = spec.box_margin_m
+                cx = float(rng.uniform(min(sx, 0.0) - m, max(sx, 0.0) + m))
+                cy = float(rng.uniform(min(sy, 0.0) - m, max(sy, 0.0) + m))
+            if math.hypot(cx - sx, cy - sy) < r + margin + spec.clear_m:
+                continue
+            if math.hypot(cx, cy) < r + margin + tol_p + spec.clear_m:
+                continue
+            if any(math.hypot(cx - ox, cy - oy) < r + orad + spec.min_gap_m for ox, oy, orad in out + fixed_rel):
+                continue
+            out.append((cx, cy, r))
+            break
+    return out
+
+
+def make_run(campaign: Campaign, seed: int, index: int, margin: float):
+    """The mission (a :class:`asmpc.config.ScenarioConfig`) of run ``index`` with ``seed``, and
+    the name of its kind. ``margin``: the controller's obstacle margin [m] (random obstacles
+    keep start and target clear of it)."""
+    base = campaign.base
+    kind = campaign.kinds[campaign.cycle[index % len(campaign.cycle)]]
+    rng = np.random.default_rng([int(seed), int(index)])
+    T = tuple(kind.target) if kind.target is not None else tuple(base.target)
+    if kind.start_ranges is not None:
+        for _try in range(1000):
+            rel = tuple(_uniform(rng, r) for r in kind.start_ranges)
+            if math.hypot(rel[0], rel[1]) >= kind.min_distance_m:
+                break
+        start = _compose(T, rel)
+    elif kind.starts is not None:
+        rel = kind.starts[int(rng.integers(len(kind.starts)))]
+        start = _compose(T, rel)
+    else:
+        start = tuple(base.start)
+    # the start in the target frame (for obstacle placement)
+    c, s = math.cos(T[2]), math.sin(T[2])
+    dx, dy = start[0] - T[0], start[1] - T[1]
+    start_rel = (c * dx + s * dy, -s * dx + c * dy)
+    fixed = kind.fixed_obstacles if kind.fixed_obstacles is not None else tuple((o.x, o.y, o.radius) for o in base.obstacles)
+    fixed_rel = [(c * (ox - T[0]) + s * (oy - T[1]), -s * (ox - T[0]) + c * (oy - T[1]), r) for ox, oy, r in fixed]
+    obstacles = list(fixed)
+    if kind.obstacles is not None:
+        for cx, cy, r in _obstacles(rng, kind.obstacles, start_rel, margin, base.position_tolerance_m, fixed_rel):
+            wx, wy, _ = _compose(T, (cx, cy, 0.0))
+            obstacles.append((wx, wy, r))
+    if kind.noise is not None:
+        noise = NoiseConfig(kind.noise[0], kind.noise[1], int(rng.integers(2 ** 31)))
+    elif base.noise is not None:
+        noise = NoiseConfig(base.noise.process_std, base.noise.sensor_std, int(rng.integers(2 ** 31)))
+    else:
+        noise = None
+    sc = dataclasses.replace(
+        base, start=tuple(map(float, start)), target=tuple(map(float, T)),
+        obstacles=tuple(Obstacle(float(x), float(y), float(r)) for x, y, r in obstacles), noise=noise,
+        time_limit_s=float(kind.time_limit_s if kind.time_limit_s is not None else base.time_limit_s),
+        name=f"{campaign.name}[{index}] {kind.name}")
+    return sc, kind.name
+
+
+def mission_problems(sc, margin: float, target_tolerance_m: float) -> list:
+    """Why a mission cannot be flown as given (empty if it can): a start inside an obstacle or
+    its clearance margin, or an obstacle over the target position (within its radius plus the
+    target's position tolerance)."""
+    out = []
+    for i, o in enumerate(sc.obstacles):
+        d = math.hypot(sc.start[0] - o.x, sc.start[1] - o.y)
+        if d < o.radius + margin:
+            out.append(f"obstacles[{i}]: the start is {d - o.radius:.2f} m from its surface, inside the "
+                       f"clearance margin ({margin} m)" if d >= o.radius else
+                       f"obstacles[{i}]: the start is inside the obstacle")
+        dt = math.hypot(sc.target[0] - o.x, sc.target[1] - o.y)
+        if dt <= o.radius + target_tolerance_m:
+            out.append(f"obstacles[{i}]: it covers the target (centre {dt:.2f} m from it, radius {o.radius} m)")
+    return out

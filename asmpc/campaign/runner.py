@@ -1,0 +1,196 @@
+"""Fly the runs of a campaign: in this process, a local process pool, or a dask.distributed
+cluster (``--executor dask://HOST:PORT``; the optional ``campaign`` extra).
+
+Every run is a pure function of (vehicle config, tables, campaign file, seed, index): a
+worker loads those once (cached per process) and returns a plain dict, so the executors give
+the same per-run results for the same seeds (only the measured step times differ).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+_CACHE: dict = {}
+
+
+def _setup(config_path, tables_path, campaign_path, controller_kwargs):
+    key = (str(config_path), str(tables_path), str(campaign_path), tuple(sorted(controller_kwargs.items())))
+    if key not in _CACHE:
+        from asmpc.campaign.spec import load_campaign
+        from asmpc.config import load_vehicle_config
+        from asmpc.online import Controller, load_tables
+        cfg = load_vehicle_config(config_path)
+        ctl = Controller(load_tables(tables_path), **controller_kwargs)
+        camp = load_campaign(campaign_path, len(cfg.model.state_names))
+        _CACHE.clear()
+        _CACHE[key] = (cfg, ctl, camp)
+    return _CACHE[key]
+
+
+def dubins_time_s(model, start, target) -> float | None:
+    """Time [s] of the Dubins path at full speed (ρ = max speed / max turn rate) for models with
+    those parameters (the unicycle); None otherwise."""
+    p = getattr(model, "parameters", None)
+    p = (p() if callable(p) else p) or {}
+    v, w = p.get("max_speed_mps"), p.get("max_turn_rate_radps")
+    if not v or not w:
+        return None
+    from asmpc.campaign.dubins import dubins_length
+    return dubins_length(start, target, v / w) / v
+
+
+def fly_run(config_path, tables_path, campaign_path, seed: int, index: int, controller_kwargs=None) -> dict:
+    """Generate and fly run ``index``; returns its result as a plain dict (never raises on
+    controller trouble; a mission that cannot be generated is reported in ``error``)."""
+    from asmpc.campaign.generate import make_run
+    from asmpc.sim import run_mission
+    cfg, ctl, camp = _setup(config_path, tables_path, campaign_path, controller_kwargs or {})
+    sc, kind = make_run(camp, seed, index, ctl.obstacle_margin_m)
+    res = run_mission(ctl, cfg.model, cfg.cost, sc)
+    return result_dict(index, kind, sc, res, dubins_time_s(cfg.model, sc.start, sc.target))
+
+
+def result_dict(index, kind, sc, res, dubins_s) -> dict:
+    """The per-run record of a campaign (JSON-able; ``step_us`` kept for the percentiles)."""
+    pred = res.predicted_cost
+    ok_pred = pred is not None and math.isfinite(pred) and pred > 0
+    return {
+        "index": int(index), "kind": kind, "reached": bool(res.reached), "collisions": int(res.collisions),
+        "min_clearance_m": float(res.min_clearance_m) if math.isfinite(res.min_clearance_m) else None,
+        "sim_time_s": float(res.sim_time_s), "predicted_cost": float(pred) if ok_pred else None,
+        "realized_cost": float(res.realized_cost), "dubins_time_s": dubins_s,
+        "time_ratio": (res.sim_time_s / dubins_s) if dubins_s else None,
+        "time_over_value": (res.sim_time_s / pred) if ok_pred else None,
+        "cost_ratio": (res.realized_cost / pred) if ok_pred else None,
+        "steps": int(res.steps), "overruns": int(res.overruns), "statuses": dict(res.statuses),
+        "margin_relaxed_steps": int(getattr(res, "margin_relaxed_steps", 0)),
+        "obstacles": [[o.x, o.y, o.radius] for o in sc.obstacles],
+        "start": list(sc.start), "target": list(sc.target),
+        "noise": None if sc.noise is None else {"process_std": list(sc.noise.process_std),
+                                                "sensor_std": list(sc.noise.sensor_std), "seed": sc.noise.seed},
+        "final_position_error_m": float(res.final_position_error_m),
+        "final_heading_error_rad": float(res.final_heading_error_rad),
+        "step_us": [float(x) for x in res.step_us],
+    }
+
+
+class Progress:
+    """A progress line on stderr: redrawn in place on a TTY, plain lines (every 10%) otherwise."""
+
+    def __init__(self, total: int, label: str, enabled: bool = True, stream=None):
+        self.total, self.label, self.done, self.failed = total, label, 0, 0
+        self.stream = stream or sys.stderr
+        self.enabled = enabled
+        self.tty = enabled and hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.t0 = time.monotonic()
+        self._next = 0.1
+
+    def update(self, failed: bool) -> None:
+        self.done += 1
+        self.failed += int(failed)
+        if not self.enabled:
+            return
+        msg = (f"{self.label}: {self.done}/{self.total} runs, {self.failed} failed, "
+               f"{time.monotonic() - self.t0:.0f} s")
+        if self.tty:
+            self.stream.write("\r" + msg + ("\n" if self.done == self.total else ""))
+            self.stream.flush()
+        elif self.done / self.total >= self._next or self.done == self.total:
+            self.stream.write(msg + "\n")
+            self.stream.flush()
+            while self._next <= self.done / self.total:
+                self._next += 0.1
+
+
+def _failed(r) -> bool:
+    return not r["reached"] or r["collisions"] > 0
+
+
+def run_campaign(config_path, tables_path, campaign_path, seed: int, runs: int, workers: int | None = None,
+                 executor: str | None = None, progress: bool = True, controller_kwargs=None) -> list:
+    """Fly runs 0..runs-1 and return their records, in index order. ``executor``: None (a local
+    process pool of ``workers`` processes; 1 = in this process) or "dask://HOST:PORT"."""
+    kw = dict(controller_kwargs or {})
+    bar = Progress(runs, f"campaign seed {seed}", progress)
+    args = (str(config_path), str(tables_path), str(campaign_path), int(seed))
+    out = [None] * runs
+    if executor:
+        from dask.distributed import Client, as_completed
+        address = executor[len("dask://"):] if executor.startswith("dask://") else executor
+        with Client(address, timeout="30s") as client:
+            futs = client.map(fly_run, *[[a] * runs for a in args], range(runs), [kw] * runs, pure=False)
+            for fut in as_completed(futs):
+                r = fut.result()
+                out[r["index"]] = r
+                bar.update(_failed(r))
+        return out
+    workers = workers or os.cpu_count() or 1
+    if workers == 1 or runs == 1:
+        for i in range(runs):
+            out[i] = fly_run(*args, i, kw)
+            bar.update(_failed(out[i]))
+        return out
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futs = {pool.submit(fly_run, *args, i, kw): i for i in range(runs)}
+        from concurrent.futures import as_completed as done
+        for fut in done(futs):
+            r = fut.result()
+            out[r["index"]] = r
+            bar.update(_failed(r))
+    return out
+
+
+def _pct(values, qs):
+    a = np.asarray([v for v in values if v is not None and math.isfinite(v)], float)
+    if not len(a):
+        return {f"p{q:g}".replace(".", ""): None for q in qs} | {"max": None, "n": 0}
+    d = {("p" + f"{q:g}".replace(".", "")): float(np.percentile(a, q)) for q in qs}
+    d["max"] = float(a.max())
+    d["n"] = int(len(a))
+    return d
+
+
+def summarize(records: list, budget_us: float | None = None, seed: int | None = None) -> dict:
+    """Campaign statistics (the JSON of ``asmpc-run --monte-carlo``): success rate,
+    collisions, clearance, time and cost ratios, step times, statuses, failed run indices,
+    and the same per kind."""
+    def block(rs):
+        statuses: dict = {}
+        for r in rs:
+            for k, v in r["statuses"].items():
+                statuses[k] = statuses.get(k, 0) + v
+        us = [u for r in rs for u in r["step_us"]]
+        clear = [r["min_clearance_m"] for r in rs if r["min_clearance_m"] is not None]
+        ca = np.asarray(clear, float)
+        return {
+            "runs": len(rs),
+            "reached": sum(r["reached"] for r in rs),
+            "success_rate": (sum(r["reached"] and r["collisions"] == 0 for r in rs) / len(rs)) if rs else None,
+            "collisions": sum(r["collisions"] for r in rs),
+            "runs_with_collision": sum(r["collisions"] > 0 for r in rs),
+            "min_clearance_m": {"min": float(ca.min()) if len(ca) else None,
+                                "p5": float(np.percentile(ca, 5)) if len(ca) else None, "n": int(len(ca))},
+            "time_ratio": {"reference": "dubins (full speed, rho = v/omega)",
+                           **_pct([r["time_ratio"] for r in rs if r["reached"]], (50, 90))},
+            "time_over_value": {"reference": "predicted V(x0)",
+                                **_pct([r["time_over_value"] for r in rs if r["reached"]], (50, 90))},
+            "cost_ratio": _pct([r["cost_ratio"] for r in rs if r["reached"]], (50, 90)),
+            "sim_time_s": _pct([r["sim_time_s"] for r in rs if r["reached"]], (50, 90)),
+            "step_us": _pct(us, (50, 99, 99.9)),
+            "overruns": sum(r["overruns"] for r in rs),
+            "margin_relaxed_steps": sum(r["margin_relaxed_steps"] for r in rs),
+            "statuses": statuses,
+            "failed": [r["index"] for r in rs if _failed(r)],
+        }
+    out = {"seed": seed, "budget_us": budget_us, **block(records)}
+    kinds = sorted({r["kind"] for r in records}, key=[r["kind"] for r in records].index)
+    if len(kinds) > 1:
+        out["by_kind"] = {k: {key: v for key, v in block([r for r in records if r["kind"] == k]).items()}
+                          for k in kinds}
+    return out

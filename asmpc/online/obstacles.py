@@ -1,0 +1,199 @@
+"""Obstacles known on line: which cloud paths they block, and what they add to the cost to go.
+
+Two jobs, both in the vehicle's body frame at the step (the obstacles are moved, not the
+15,000 path samples):
+
+* :class:`PathMask` marks the paths that come within radius + margin of an obstacle
+  (``blocked``) or enter it (``hit``). Obstacles are processed nearest surface first, one
+  in-place pass over the sample-major path samples each (|p|² - 2 p·b against
+  r² - |b|²), and the caller's deadline is checked before each pass, so thousands of
+  obstacles in reach cost at most the budget: the farther ones are then left out and the
+  caller reports BUDGET_EXCEEDED.
+* :class:`DetourCost` is the on-line alteration of V around obstacles (SPEC §8): V was
+  compiled without them, so from a cloud end point p whose straight line to the target
+  crosses an obstacle (inflated by the margin), the shortest planar path around that disk
+  is longer than the straight line by
+
+      L(p) = sqrt(|a|² - R²) + sqrt(|b|² - R²) + R (∠(a, b) - acos(R/|a|) - acos(R/|b|)) - |p - t|
+
+  (a = p - c, b = t - c: two tangents and the arc between them). L times the cost per metre
+  of V (measured from the table at setup: min over nodes of V / (distance - tolerance)) is
+  added to J. The vehicle therefore turns away while paths that keep the margin still exist,
+  instead of driving into the margin until none does. Detours around several obstacles are
+  added independently (an over-estimate where one detour clears two).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+#: radii beyond this are replaced by a circle of this radius tangent at the same nearest point
+#: (the sagitta over a cloud's reach of a few metres is below a micrometre), so that no
+#: squared distance can overflow
+BIG_RADIUS_M = 1.0e6
+
+
+class PathMask:
+    """Blocked / hit paths for on-line obstacles. ``px1, py1`` (S-1, N): path samples after the
+    start, sample-major, body frame; ``q1`` = px1² + py1²; ``buf`` two arrays of that shape."""
+
+    def __init__(self, px1, py1, q1, buf):
+        self.px1, self.py1, self.q1 = px1, py1, q1
+        self.n = px1.shape[1]
+        self.reach = float(np.sqrt(q1.max())) if q1.size else 0.0
+        self._d2, self._tmp = buf
+        self.pass_ns = 20_000.0          # running estimate of one obstacle pass [ns]
+
+    def in_reach(self, s, obs: np.ndarray, margin: float):
+        """Obstacles of ``obs`` (k, 3) that some path can reach, nearest surface first, as lists
+        of body-frame (bx, by, r, dist) Python floats."""
+        cb, sb = math.cos(s[2]), math.sin(s[2])
+        if len(obs) <= 8:               # a few: Python floats are cheaper than numpy calls
+            out = []
+            for ox, oy, r in obs.tolist():
+                dx, dy = ox - s[0], oy - s[1]
+                dist = math.hypot(dx, dy)
+                if dist - r <= margin + self.reach:
+                    out.append(self._body(cb, sb, dx, dy, r, dist))
+            out.sort(key=lambda o: o[3] - o[2])
+            return out
+        dx, dy = obs[:, 0] - s[0], obs[:, 1] - s[1]
+        dist = np.hypot(dx, dy)
+        gap = dist - obs[:, 2]
+        idx = np.flatnonzero(gap <= margin + self.reach)      # NaN never passes
+        idx = idx[np.argsort(gap[idx], kind="stable")]
+        return [self._body(cb, sb, float(dx[i]), float(dy[i]), float(obs[i, 2]), float(dist[i])) for i in idx]
+
+    @staticmethod
+    def _body(cb, sb, dx, dy, r, dist):
+        if r > BIG_RADIUS_M and dist > 0.0:        # same nearest point, bounded radius
+            k = (dist - r + BIG_RADIUS_M) / dist
+            dx, dy, r, dist = dx * k, dy * k, BIG_RADIUS_M, dist - r + BIG_RADIUS_M
+        return cb * dx + sb * dy, -sb * dx + cb * dy, r, dist
+
+    def mask(self, near, margin: float, deadline_ns: float):
+        """Masks for the obstacles ``near`` (from :meth:`in_reach`), processed in order until
+        ``deadline_ns`` (perf_counter_ns) would pass. Returns (blocked, hit, clearance, done):
+        ``blocked`` marks paths within radius + margin (or, for a vehicle already inside the
+        margin, closer than it is now), ``hit`` paths that enter an obstacle, ``clearance()``
+        every path's smallest and end clearance [m] (computed only when needed), ``done`` the
+        number of obstacles processed. The start sample is left out: where the vehicle
+        already is is no choice."""
+        blocked = hit = None
+        found = []
+        d2, tmp = self._d2, self._tmp
+        for bx, by, r, dist in near:
+            now = time.perf_counter_ns()
+            if found and now + self.pass_ns > deadline_ns:
+                break
+            np.multiply(self.px1, -2.0 * bx, out=d2)
+            np.add(d2, self.q1, out=d2)
+            np.multiply(self.py1, -2.0 * by, out=tmp)
+            np.add(d2, tmp, out=d2)
+            low = d2.min(axis=0)
+            b2 = bx * bx + by * by
+            keep_r = r + min(margin, dist - r)
+            inside = low <= r * r - b2
+            near_ = (low < keep_r * keep_r - b2) if keep_r > 0.0 else inside
+            if blocked is None:
+                blocked, hit = near_ | inside, inside
+            else:
+                blocked |= near_
+                blocked |= inside
+                hit |= inside
+            found.append((low, bx, by, r, dist))
+            self.pass_ns = 0.8 * self.pass_ns + 0.2 * (time.perf_counter_ns() - now)
+
+        self._found = found
+
+        def clearance():
+            along = np.full(self.n, math.inf)
+            end = np.full(self.n, math.inf)
+            for low, bx, by, r, _ in found:
+                np.minimum(along, np.sqrt(np.maximum(low + (bx * bx + by * by), 0.0)) - r, out=along)
+                np.minimum(end, np.hypot(self.px1[-1] - bx, self.py1[-1] - by) - r, out=end)
+            return along, end
+        return blocked, hit, clearance, len(found)
+
+    def blocked_with(self, margin: float) -> np.ndarray:
+        """Paths of the last :meth:`mask` that come within radius + ``margin`` (a smaller
+        margin than the mask's: relaxing it step by step costs one comparison per obstacle)."""
+        out = np.zeros(self.n, dtype=bool)
+        for low, bx, by, r, dist in self._found:
+            keep_r = r + min(margin, dist - r)
+            b2 = bx * bx + by * by
+            out |= (low < keep_r * keep_r - b2) if keep_r > 0.0 else (low <= r * r - b2)
+            out |= low <= r * r - b2
+        return out
+
+
+class DetourCost:
+    """Cost terms for on-line obstacles at every cloud end point, in the body frame.
+
+    * the detour: c_per_m × (shortest path around the disk of radius R - straight line) to
+      the target (module docstring);
+    * a barrier inside that disk: c_per_m × (R - |p - c|) × (1 + inward), inward = the
+      component of the end heading towards the centre (0..1). An end point inside R (which
+      is radius + margin + slack) is allowed, but one that also heads at the obstacle leaves
+      the next step no path that keeps the margin.
+
+    ``ex, ey, eth`` (N,) end points [m, m, rad] (heading relative to the vehicle's)."""
+
+    def __init__(self, ex, ey, eth, reach: float, cost_per_m: float):
+        self.ex, self.ey = np.ascontiguousarray(ex), np.ascontiguousarray(ey)
+        self.hx, self.hy = np.cos(eth), np.sin(eth)
+        self.reach, self.cost_per_m = float(reach), float(cost_per_m)
+        self.penalty = np.zeros(len(ex))
+        self.pass_ns = 30_000.0
+
+    def relevant(self, bx, by, R, tx, ty) -> bool:
+        """Can the disk (bx, by, R) hold a cloud end point, or cross a straight line from the
+        cloud to the target (tx, ty)? (Those lie within ``reach`` of the segment vehicle ->
+        target.)"""
+        L2 = tx * tx + ty * ty
+        s = 0.0 if L2 == 0.0 else min(1.0, max(0.0, (bx * tx + by * ty) / L2))
+        return math.hypot(bx - s * tx, by - s * ty) < R + self.reach
+
+    def add(self, bx, by, R, tx, ty) -> None:
+        """Add the detour and barrier of disk (bx, by, R) to :attr:`penalty`."""
+        now = time.perf_counter_ns()
+        ex, ey = self.ex, self.ey
+        ax, ay = ex - bx, ey - by
+        da = np.hypot(ax, ay)
+        inner = np.flatnonzero(da < R)
+        if inner.size:
+            d = np.maximum(da[inner], 1e-12)
+            inward = np.maximum(-(self.hx[inner] * ax[inner] + self.hy[inner] * ay[inner]) / d, 0.0)
+            self.penalty[inner] += self.cost_per_m * (R - da[inner]) * (1.0 + inward)
+        dx, dy = tx - ex, ty - ey
+        L2 = dx * dx + dy * dy
+        s = np.clip((-ax * dx - ay * dy) / np.maximum(L2, 1e-300), 0.0, 1.0)
+        qx, qy = ax + s * dx, ay + s * dy
+        idx = np.flatnonzero(qx * qx + qy * qy < R * R)
+        if idx.size:
+            pa, pb = ax[idx], ay[idx]
+            dai = np.maximum(da[idx], R)
+            cx, cy = tx - bx, ty - by
+            db = max(math.hypot(cx, cy), R)
+            ang = np.arctan2(np.abs(pa * cy - pb * cx), pa * cx + pb * cy)
+            arc = np.maximum(ang - np.arccos(np.minimum(R / dai, 1.0)) - math.acos(min(R / db, 1.0)), 0.0)
+            length = np.sqrt(dai * dai - R * R) + math.sqrt(db * db - R * R) + R * arc
+            self.penalty[idx] += self.cost_per_m * np.maximum(length - np.sqrt(L2[idx]), 0.0)
+        self.pass_ns = 0.8 * self.pass_ns + 0.2 * (time.perf_counter_ns() - now)
+
+
+def cost_per_metre(grid, V: np.ndarray, v_max: float, tol_p: float) -> float:
+    """A lower bound of V's cost per metre of distance to the target, from the table: min over
+    nodes farther than 2 m + 2 tol of V / (distance - tolerance). 0 if none qualifies."""
+    axes = [np.linspace(grid.lower[i], grid.upper[i], grid.shape[i], endpoint=not grid.periodic[i])
+            for i in range(2)]
+    X, Y = np.meshgrid(*axes, indexing="ij")
+    dist = np.hypot(X, Y)
+    Vxy = np.asarray(V).reshape(grid.shape[0], grid.shape[1], -1).min(axis=2)
+    sel = (dist > 2.0 + 2.0 * tol_p) & (Vxy < v_max)
+    if not sel.any():
+        return 0.0
+    return float(np.min(Vxy[sel] / (dist[sel] - tol_p)))
