@@ -7,11 +7,13 @@ Reading verifies in layers (docs/artifact_schema.md, "Checks, in order"):
 2. the seal in the HDF5 user block, with hashlib only (``seal.py``): header, optional
    Ed25519 signature against trusted keys, SHA-256 of every byte after the header. A file
    that fails here never reaches libhdf5;
-3. the HDF5 structure, before any dataset is read: hard links only, no virtual datasets,
-   no external storage, no filters, contiguous or compact storage that holds exactly the
-   declared bytes inside the file, plain numeric types, bounded attributes;
-4. the schema: format, schema_version, required groups/attributes/datasets, every shape
-   against the symbols of the layout (n, m, grid, K, N, S);
+3. the HDF5 structure, before any dataset is read (after a bytes-level superblock check
+   just before libhdf5 opens the file): hard links only, no virtual datasets, no external
+   storage, no filters, contiguous or compact storage that holds exactly the declared
+   bytes inside the file, plain numeric types, bounded attributes;
+4. the schema: format, schema_version, required groups/attributes/datasets, the structure
+   digest (every group and dataset, their types and shapes), every shape against the
+   symbols of the layout (n, m, grid, K, N, S);
 5. the content: every dataset against its SHA-256, the attribute digest, the config digest.
 
 The bytes HDF5 parses are the bytes that were hashed (the in-memory copy), so a file
@@ -78,6 +80,29 @@ def _plain(v):
 
 def _digest_items(items: dict) -> str:
     return hashlib.sha256(json.dumps(items, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def _structure_items(groups, datasets) -> list:
+    """[path, kind, dtype, shape] of every group and dataset, sorted (for structure_sha256)."""
+    items = [[g, "group", "", []] for g in groups]
+    items += [[d, "dataset", dt, list(shape)] for d, (dt, shape) in datasets.items()]
+    return sorted(items)
+
+
+def _structure_digest(items) -> str:
+    return hashlib.sha256(json.dumps(items, sort_keys=True).encode()).hexdigest()
+
+
+def _file_structure_digest(f: h5py.File) -> str:
+    groups, datasets = ["/"], {}
+
+    def visit(name, obj):
+        if isinstance(obj, h5py.Dataset):
+            datasets["/" + name] = (obj.dtype.str, tuple(obj.shape))
+        else:
+            groups.append("/" + name)
+    f.visititems(visit)
+    return _structure_digest(_structure_items(groups, datasets))
 
 
 def _attributes_digest(f: h5py.File) -> str:
@@ -172,6 +197,7 @@ def write_artifact(path, datasets: dict, attrs: dict, *, signing_key=None, verif
                 ds.attrs["units"] = {**DATASETS, **OPTIONAL_DATASETS}.get(dpath, ("", "", "", ""))[2]
             f.attrs["format"] = FORMAT
             f.attrs["schema_version"] = SCHEMA_VERSION
+            f.attrs["structure_sha256"] = _file_structure_digest(f)
             f.attrs["attributes_sha256"] = _attributes_digest(f)
             f.flush()
         _seal.seal_file(tmp, signing_key)       # fsyncs
@@ -304,6 +330,36 @@ def read_file_bytes(path, max_bytes=None) -> bytearray:
         os.close(fd)
 
 
+_HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+def check_superblock(path, raw) -> None:
+    """Bytes-level check, before libhdf5: the HDF5 superblock starts right after the seal
+    header, with that header as its user block, and the file ends where HDF5 says it ends
+    (nothing appended)."""
+    import struct
+    ub = _seal.HEADER_BYTES
+    sb = bytes(raw[ub:ub + 48])
+    if len(sb) < 48 or sb[:8] != _HDF5_SIGNATURE:
+        raise ArtifactError(path, "superblock", f"no HDF5 superblock at offset {ub}")
+    version = sb[8]
+    if version in (0, 1):
+        offsets = sb[13]
+        base, _, eof = struct.unpack_from("<QQQ", sb, 24 if version == 0 else 28)
+    elif version in (2, 3):
+        offsets = sb[9]
+        base, _, eof = struct.unpack_from("<QQQ", sb, 12)
+    else:
+        raise ArtifactError(path, "superblock", f"HDF5 superblock version {version} unknown")
+    if offsets != 8:
+        raise ArtifactError(path, "superblock", f"HDF5 offsets of {offsets} bytes; artifacts use 8")
+    if base != ub:
+        raise ArtifactError(path, "superblock", f"HDF5 base address {base}, expected {ub} (the seal header)")
+    if eof != len(raw):
+        raise ArtifactError(path, "superblock", f"HDF5 says the file ends at byte {eof}; it has {len(raw)} "
+                                                f"({'bytes appended' if eof < len(raw) else 'truncated'})")
+
+
 def _check_dataset(path, name, dsid, file_bytes, cap) -> tuple:
     """Structural checks of one dataset before anything of it is read; returns its shape."""
     dcpl = dsid.get_create_plist()
@@ -427,6 +483,7 @@ def read_artifact(path, *, trusted_keys=None, max_bytes=None) -> Artifact:
         s = _seal.verify_bytes(raw, trusted_keys)
     except _seal.SealError as e:
         raise ArtifactError(path, e.check, e.detail) from None
+    check_superblock(path, raw)
     try:
         f = h5py.File(_Memory(raw), "r")
     except Exception as e:  # noqa: BLE001 -- whatever libhdf5 says, the file is unreadable
@@ -448,6 +505,7 @@ def read_artifact(path, *, trusted_keys=None, max_bytes=None) -> Artifact:
 def _read_verified(path, f, file_bytes, cap):
     groups, dsets = _walk(path, f, file_bytes, cap)
     root = groups["/"]
+    structure = _structure_items(list(groups), {k: (v[0].dtype.str, v[1]) for k, v in dsets.items()})
     fmt = root.get("format", "")
     if fmt != FORMAT:
         raise ArtifactError(path, "format", f"format attribute is {fmt!r}, expected {FORMAT!r}")
@@ -464,6 +522,9 @@ def _read_verified(path, f, file_bytes, cap):
     for dpath in DATASETS:
         if dpath not in dsets:
             raise ArtifactError(path, "layout", f"dataset {dpath} is missing")
+    if _structure_digest(structure) != root["structure_sha256"]:
+        raise ArtifactError(path, "digest", "the groups and datasets in the file do not match structure_sha256 "
+                                            "(objects added, removed, retyped or reshaped)")
     try:
         check_shapes(groups, {k: v[1] for k, v in dsets.items()})
     except LayoutProblem as e:

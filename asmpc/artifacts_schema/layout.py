@@ -41,6 +41,7 @@ ATTRIBUTES = {
         "config_toml": "the vehicle config text the tables were built from",
         "config_sha256": "SHA-256 of config_toml",
         "attributes_sha256": "SHA-256 of every other attribute in the file (canonical JSON)",
+        "structure_sha256": "SHA-256 of the sorted [path, kind, dtype, shape] of every group and dataset",
     },
     "/model": {
         "name": "model name (asmpc.models registry)",
