@@ -3,6 +3,7 @@
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from asmpc.config import ConfigError, load_scenario_config, load_vehicle_config
@@ -63,3 +64,48 @@ def test_cli_exits_2_on_config_errors(tmp_path, default_config_text):
         assert r.returncode == 2
         assert "horizon.delta_s = 0: expected a number > 0" in r.stderr
     assert not (tmp_path / "x.h5").exists()
+
+
+def test_every_model_declares_the_ranges_of_its_parameters():
+    from dataclasses import fields
+
+    from asmpc.models import MODELS
+    for cls in MODELS.values():
+        assert set(cls.parameter_ranges) == {f.name for f in fields(cls)}, cls.name
+        m = cls()
+        for k, r in cls.parameter_ranges.items():
+            assert r.admits(getattr(m, k)), (cls.name, k)
+            with pytest.raises(ValueError, match=k):
+                cls(**{k: r.high * 10 + 1})
+        assert len(m.state_limits()) == len(m.state_names)
+
+
+def test_importing_the_compiler_leaves_x64_alone_and_it_still_computes_in_float64():
+    """In a fresh process (other tests switch x64 on globally): importing asmpc.offline leaves
+    jax_enable_x64 off, and the compiler's entry points still compute in float64."""
+    code = """
+import jax, numpy as np, asmpc.offline, asmpc.cli
+print(jax.config.jax_enable_x64)
+from asmpc.models import QuadraticRunningCost, SingleIntegrator, Unicycle
+from asmpc.numerics import GridSpec
+from asmpc.config import TargetConfig
+from asmpc.offline import ValueProblem, solve_value
+from asmpc.offline.cloud import integrate_sequences
+paths, cost = integrate_sequences(Unicycle(), QuadraticRunningCost(1.0, (0.0,) * 3, (0.1, 0.0)),
+                                  np.array([[[0.3, 0.7]]]), 0.1, 7)
+print(paths.dtype, cost.dtype)
+g = GridSpec((-1.0,), (1.0,), (21,), (False,))
+p = ValueProblem(SingleIntegrator(1, 1.0), g, np.array([[-1.0], [1.0]]), QuadraticRunningCost(1.0, (0.0,), (0.0,)),
+                 dt_s=0.1, substeps=1, target=TargetConfig("ball", radius=0.0), v_max=1e3, tolerance=1e-14,
+                 max_iterations=100)
+V = solve_value(p).V
+print(repr(float(V[0])))
+print(jax.config.jax_enable_x64)
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    before, dtypes, v0, after = r.stdout.split("\n")[:4]
+    assert before == "False" and after == "False"
+    assert dtypes == "float64 float64"
+    # V(-1) = 1 s to go, exactly in float64 (0.1 s steps summed ten times); float32 is off by ~1e-7
+    assert abs(float(v0) - 1.0) < 1e-12, v0
