@@ -6,6 +6,7 @@ import dataclasses
 import json
 import platform
 import socket
+import sys
 import time
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -14,6 +15,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from asmpc.offline._x64 import float64
 import asmpc
 from asmpc.artifacts_schema import write_artifact
 from asmpc.artifacts_schema.io import check_writable, remove_stale_temporaries
@@ -47,7 +49,7 @@ class _Progress:
 
     def __init__(self, enabled: bool, total: int):
         self.bar = None
-        if enabled:
+        if enabled and sys.stderr.isatty():      # no \r updates into log files
             from tqdm import tqdm
             self.bar = tqdm(total=total, desc="value iteration", unit="sweep", leave=False)
         self.done = 0
@@ -77,6 +79,7 @@ def prepare_output(out) -> None:
     check_writable(out)
 
 
+@float64
 def build_tables(cfg, out, *, progress: bool = False, devices=None, log=None, signing_key=None) -> BuildResult:
     """Compile ``cfg`` (a VehicleConfig) into the artifact ``out``; returns what was built.
 
@@ -86,6 +89,11 @@ def build_tables(cfg, out, *, progress: bool = False, devices=None, log=None, si
     and leaves the previous ``out`` in place.
     """
     say = log or (lambda msg: None)
+    from asmpc.config import ConfigError, check_work
+    try:
+        check_work(cfg)                   # the work caps, again, before any JAX work
+    except ConfigError as e:
+        raise BuildError(str(e)) from None
     if signing_key is not None:
         from asmpc.artifacts_schema.seal import SealError, load_private_key
         from asmpc.artifacts_schema.io import ArtifactError
@@ -138,12 +146,18 @@ def build_tables(cfg, out, *, progress: bool = False, devices=None, log=None, si
         bar.close()
     say(f"value: grid {cfg.value.grid.shape}, {value.iterations} sweeps, residual {value.residual:.2e} "
         f"({'converged' if value.converged else 'NOT converged'}), {value.seconds:.1f} s")
+    if not value.converged and not getattr(cfg.value, "allow_unconverged", False):
+        raise BuildError(f"{cfg.source}: value.max_iterations = {cfg.value.max_iterations}: expected enough sweeps "
+                         f"to converge (residual {value.residual:.2e} > value.tolerance = {cfg.value.tolerance:g} "
+                         f"after {value.iterations} sweeps); raise value.max_iterations, loosen value.tolerance, "
+                         f"or set value.allow_unconverged = true to write the tables anyway")
     seconds = time.perf_counter() - t0
     m = cfg.model
     grid_attrs = cfg.value.grid.to_attrs()
     attrs = {
         "/": {"asmpc_version": asmpc.__version__, "created": datetime.now(timezone.utc).isoformat(),
-              "config_toml": cfg.text, "config_sha256": cfg.sha256},
+              "config_toml": cfg.text, "config_sha256": cfg.sha256,
+              "config_canonical_sha256": cfg.canonical_sha256},
         "/model": {"name": m.name, "parameters_json": json.dumps(m.parameters(), sort_keys=True),
                    "state_names": json.dumps(list(m.state_names)), "state_units": json.dumps(list(m.state_units)),
                    "control_names": json.dumps(list(m.control_names)),
