@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
+from asmpc.online.inputs import parse_pose
 
 TWO_PI = 2.0 * math.pi
 
@@ -17,18 +17,9 @@ def wrap(a: float) -> float:
 def as_pose(v):
     """``v`` as a finite (x, y, θ) tuple of Python floats, or None (never raises).
 
-    Python floats, not a numpy array: the step's scalar arithmetic on them is several times
-    cheaper than on numpy scalars."""
-    try:
-        a = np.asarray(v, dtype=float)
-    except (TypeError, ValueError):
-        return None
-    if a.shape != (3,):
-        return None
-    x, y, t = a.tolist()
-    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(t)):
-        return None
-    return x, y, t
+    The rules (what is a pose, what is refused and why) are those of
+    :func:`asmpc.online.inputs.parse_pose`, which also says why a value was refused."""
+    return parse_pose(v)[0]
 
 
 def relative_pose(state, target):
