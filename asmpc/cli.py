@@ -13,10 +13,62 @@ from pathlib import Path
 
 import click
 
+from asmpc._version import __version__
 from asmpc.artifacts_schema.io import ArtifactError
+from asmpc.campaign.generate import mission_problems
 from asmpc.config import ConfigError, load_scenario_config, load_vehicle_config
 
 EXIT_BAD_INPUT = 2
+DEFAULT_MAX_WALL_S = 600.0
+
+
+def _same_file(a, b) -> bool:
+    try:
+        pa, pb = Path(a), Path(b)
+        if pa.exists() and pb.exists():
+            return os.path.samefile(pa, pb)
+        return pa.resolve() == pb.resolve()
+    except OSError:
+        return False
+
+
+def _check_outputs(outputs, inputs):
+    """Every output differs from every input and is writable — checked before any work."""
+    for opt, out in outputs:
+        if not out:
+            continue
+        for what, inp in inputs:
+            if inp and _same_file(out, inp):
+                _fail(f"{opt} {out}: is the same file as the {what} {inp}; choose another output path")
+        p = Path(out)
+        if p.is_dir():
+            _fail(f"cannot write {out}: is a directory ({opt})")
+        try:
+            p.parent.mkdir(parents=True, exist_ok=True)
+            probe = p.parent / f".{p.name}.probe-{os.getpid()}"
+            with open(probe, "w"):
+                pass
+            probe.unlink()
+            if p.exists() and not os.access(p, os.W_OK):
+                raise PermissionError(13, "Permission denied")
+        except OSError as e:
+            _fail(f"cannot write {out}: {e.strerror or e} ({opt})")
+
+
+def _config_matches(tables, cfg) -> bool:
+    """Same parsed config (canonical form), whatever the comments or number spelling."""
+    root = tables.attrs["/"]
+    stored = root.get("config_canonical_sha256")
+    if stored is None:            # tables written before the canonical hash: parse their config
+        try:
+            stored = load_vehicle_config(f"{tables.path}:/@config_toml", text=root["config_toml"]).canonical_sha256
+        except ConfigError:
+            return False
+    return stored == cfg.canonical_sha256
+
+
+def _fmt(x, spec: str) -> str:
+    return "n/a" if x is None else format(x, spec)
 
 
 def _fail(msg: str):
@@ -35,12 +87,14 @@ def _devices(n):
     return devs[:n]
 
 
-def _build(cfg, out, devices, quiet):
+def _build(cfg, out, devices, quiet, signing_key=None):
     from asmpc.offline.build import BuildError, build_tables
     try:
         return build_tables(cfg, out, progress=not quiet, devices=devices,
-                            log=None if quiet else (lambda m: click.echo(m, err=True)))
+                            log=None if quiet else (lambda m: click.echo(m, err=True)), signing_key=signing_key)
     except BuildError as e:
+        _fail(str(e))
+    except ArtifactError as e:          # the written file failed its own verification: previous file kept
         _fail(str(e))
     except OSError as e:
         _fail(f"cannot write {out}: {e.strerror or e}")
@@ -54,35 +108,40 @@ def _build(cfg, out, devices, quiet):
               help="Use the first N JAX devices for the value-function DP (default: all visible).")
 @click.option("--quiet", is_flag=True, help="No progress bar or build log on stderr.")
 @click.option("--json", "as_json", is_flag=True, help="Print the artifact summary as one JSON object on stdout.")
-def build_main(config, output, devices, quiet, as_json):
+@click.option("--sign", "sign_key", type=click.Path(dir_okay=False), default=None,
+              help="Sign the artifact with this Ed25519 private key (PEM or 32 raw bytes; needs the 'sign' "
+                   "extra). Make a pair with: python -m asmpc.artifacts_schema.seal keygen PATH")
+@click.version_option(__version__, prog_name="asmpc-build")
+def build_main(config, output, devices, quiet, as_json, sign_key):
     """Compile a vehicle CONFIG (TOML) into AS-MPC lookup tables: the attainable cloud over one
     control horizon and the value function on the configured grid."""
     try:
         cfg = load_vehicle_config(config)
     except ConfigError as e:
         _fail(str(e))
-    import asmpc.offline  # noqa: F401  (enables float64)
-    res = _build(cfg, output, _devices(devices), quiet or as_json)
-    from asmpc.online import load_tables
-    from asmpc.report.summary import artifact_summary, format_summary, to_json
-    s = artifact_summary(load_tables(res.path))
-    click.echo(to_json(s) if as_json else format_summary(s))
-
-
-@click.command(context_settings={"help_option_names": ["-h", "--help"]})
-@click.argument("tables_path", metavar="TABLES", type=click.Path(dir_okay=False))
-@click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object.")
-def inspect_main(tables_path, as_json):
-    """Verify an artifact (schema version, every digest) and summarise it: model, grid, value
-    function, cloud, Hausdorff figures, build statistics."""
+    _check_outputs([("-o", output)], [("config", config), ("--sign", sign_key)])
+    import asmpc.offline  # noqa: F401  (build_tables computes in float64 inside its own scope)
+    key = None
+    if sign_key is not None:
+        from asmpc.artifacts_schema.seal import SealError, load_private_key
+        try:
+            key = load_private_key(sign_key)
+        except SealError as e:
+            _fail(f"--sign {sign_key}: {e.detail}")
+    res = _build(cfg, output, _devices(devices), quiet or as_json, key)
     from asmpc.online import load_tables
     from asmpc.report.summary import artifact_summary, format_summary, to_json
     try:
-        t = load_tables(tables_path)
+        s = artifact_summary(load_tables(res.path, trusted_keys=None if key is None else [key.public_key()]))
     except ArtifactError as e:
         _fail(str(e))
-    s = artifact_summary(t)
     click.echo(to_json(s) if as_json else format_summary(s))
+
+
+def inspect_main(argv=None):
+    """asmpc-inspect lives in asmpc.inspect_cli (argparse: it must work without click)."""
+    from asmpc.inspect_cli import main
+    sys.exit(main(argv))
 
 
 def _cache_dir() -> Path:
@@ -116,7 +175,29 @@ def _step_table(result, tables) -> str:
 @click.option("--table", "show_table", is_flag=True,
               help="Print the per-step table (chosen point and its V at every step, like thesis Table 5.2).")
 @click.option("--budget-us", type=float, default=None, help="Override the artifact's per-step time budget [µs].")
-def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table, budget_us):
+@click.option("--trusted-key", "trusted_keys", multiple=True, type=click.Path(dir_okay=False),
+              help="Ed25519 public key (PEM or 32 raw bytes); repeatable. When given, the tables must be signed "
+                   "by one of these keys (unsigned or otherwise signed tables exit 2; needs the 'sign' extra).")
+@click.option("--allow-config-mismatch", is_flag=True,
+              help="Fly tables built from another config of the same model (a warning instead of exit 2).")
+@click.option("--max-wall-s", type=float, default=DEFAULT_MAX_WALL_S, show_default=True,
+              help="Wall-clock guard: stop the mission (not reached, exit 1) after this many seconds of real time.")
+@click.option("--monte-carlo", "monte_carlo", type=int, default=None, metavar="N",
+              help="Fly N seeded runs of the scenario's [campaign] (default: its campaign.runs; a file without "
+                   "[campaign] repeats the mission with N noise seeds) and print their statistics.")
+@click.option("--seed", type=int, default=None, metavar="K",
+              help="Campaign seed (default: campaign.seed). Run i is drawn from seed K and i alone.")
+@click.option("--workers", type=int, default=None, metavar="W",
+              help="Local worker processes for a campaign (default: all cores; 1 = in this process).")
+@click.option("--executor", default=None, metavar="dask://HOST:PORT",
+              help="Send the campaign's runs to a dask.distributed scheduler (needs the 'campaign' extra; "
+                   "the workers must see the same files at the same paths).")
+@click.option("--run-index", type=int, default=None, metavar="I",
+              help="Replay run I of the campaign alone, as one mission (--plot, --log and --table work).")
+@click.option("--quiet", is_flag=True, help="No campaign progress on stderr.")
+@click.version_option(__version__, prog_name="asmpc-run")
+def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table, budget_us, trusted_keys,
+             allow_config_mismatch, max_wall_s, monte_carlo, seed, workers, executor, run_index, quiet):
     """Fly a mission in closed loop: the true plant of CONFIG, controlled by the AS-MPC runtime
     on compiled tables. Exit code 0 if the target was reached, 1 if not, 2 on bad input."""
     from asmpc.online import Controller, load_tables
@@ -125,30 +206,56 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
     try:
         cfg = load_vehicle_config(config)
         n = len(cfg.model.state_names)
-        sc = load_scenario_config(scenario, n)
+        sc = load_scenario_config(scenario, n, segment_s=cfg.horizon.segment_s)
     except ConfigError as e:
         _fail(str(e))
-    if budget_us is not None and not budget_us > 0:
-        _fail(f"--budget-us {budget_us}: expected a positive number of microseconds")
+    if budget_us is not None and not (budget_us > 0 and budget_us < float("inf")):
+        _fail(f"--budget-us {budget_us}: expected a positive, finite number of microseconds")
+    if not (max_wall_s > 0 and max_wall_s < float("inf")):
+        _fail(f"--max-wall-s {max_wall_s}: expected a positive, finite number of seconds")
+    _check_outputs([("--log", log_path), ("--plot", plot)],
+                   [("config", config), ("scenario", scenario), ("tables", tables_path)])
+    if log_path and plot and _same_file(log_path, plot):
+        _fail(f"--log and --plot name the same file {log_path}")
     tables = None
+    trusted = list(trusted_keys) or None
+    if trusted and tables_path is None:
+        _fail("--trusted-key needs --tables: tables built into the cache are not signed")
     if tables_path is None:
-        cache = _cache_dir() / f"{cfg.model.name}-{cfg.sha256[:16]}.h5"
+        cache = _cache_dir() / f"{cfg.model.name}-{cfg.canonical_sha256[:16]}.h5"
         tables_path = str(cache)
         try:
-            tables = load_tables(cache)                 # a valid cached build is verified once
+            tables = load_tables(cache, trusted_keys=trusted)   # a valid cached build is verified once
         except ArtifactError:
             import asmpc.offline  # noqa: F401
             click.echo(f"building tables into {cache}", err=True)
             _build(cfg, cache, None, as_json)
     if tables is None:
         try:
-            tables = load_tables(tables_path)
+            tables = load_tables(tables_path, trusted_keys=trusted)
         except ArtifactError as e:
             _fail(str(e))
-    config_matches = tables.attrs["/"]["config_sha256"] == cfg.sha256
+    if (tables.model_name != cfg.model.name or tuple(tables.state_names) != tuple(cfg.model.state_names)
+            or tuple(tables.control_names) != tuple(cfg.model.control_names)):
+        _fail(f"{tables_path}: tables of model {tables.model_name!r} (states {list(tables.state_names)}) cannot "
+              f"fly model.name = {cfg.model.name!r} of {config}; build tables for it: asmpc-build {config} -o TABLES")
+    config_matches = _config_matches(tables, cfg)
     if not config_matches:
-        click.echo(f"warning: {tables_path} was built from a different config than {config}", err=True)
+        msg = (f"{tables_path} was built from a different config than {config} (their parsed configs differ); "
+               f"rebuild with asmpc-build {config} -o {tables_path}")
+        if not allow_config_mismatch:
+            _fail(msg + ", or pass --allow-config-mismatch")
+        click.echo(f"warning: {msg} (flying anyway: --allow-config-mismatch)", err=True)
     ctl = Controller(tables, budget_us=budget_us)
+    campaign_mode = monte_carlo is not None or run_index is not None or _has_campaign(scenario)
+    if campaign_mode:
+        sc = _campaign_or_replay(cfg, ctl, tables, config, scenario, tables_path, as_json, plot, log_path,
+                                 show_table, budget_us, max_wall_s, monte_carlo, seed, workers, executor,
+                                 run_index, quiet)
+    problems = mission_problems(sc, ctl.obstacle_margin_m, sc.position_tolerance_m)
+    if problems:
+        _fail(f"{scenario}: {problems[0]} (obstacles are world-frame circles; start outside every obstacle "
+              f"and its clearance margin runtime.obstacle_margin_m = {ctl.obstacle_margin_m} m, target clear)")
     e0 = ctl.relative_pose(sc.start, sc.target)
     g = tables.grid
     outside = [f"{tables.state_names[i]} = {e0[i]:.2f} not in [{g.lower[i]}, {g.upper[i]}]"
@@ -164,7 +271,7 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
                     pass
             except OSError as e:
                 _fail(f"cannot write {path}: {e.strerror or e}")
-    res = run_mission(ctl, cfg.model, cfg.cost, sc)
+    res = run_mission(ctl, cfg.model, cfg.cost, sc, max_wall_s=max_wall_s)
     import numpy as np
     us = res.step_us
     pct = (lambda q: float(np.percentile(us, q))) if len(us) else (lambda q: None)
@@ -179,6 +286,8 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
         "budget_us": res.budget_us, "overruns": res.overruns, "statuses": res.statuses,
         "tables": {"path": str(tables_path), "sha256": tables.sha256, "config_matches": config_matches},
         "scenario": sc.name,
+        "stop_reason": getattr(res, "stop_reason", "") or None,
+        "margin_relaxed_steps": res.margin_relaxed_steps,
     }
     if log_path:
         Path(log_path).parent.mkdir(parents=True, exist_ok=True)
@@ -201,14 +310,106 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
         click.echo(f"mission {sc.name!r}: {'REACHED' if res.reached else 'NOT reached'} after {res.steps} steps, "
                    f"{res.sim_time_s:.2f} s")
         click.echo(f"  final error {res.final_position_error_m:.3f} m, {res.final_heading_error_rad:.3f} rad; "
-                   f"collisions {res.collisions}")
+                   f"collisions {res.collisions}" +
+                   (f"; min clearance {res.min_clearance_m:.3f} m, margin relaxed on {res.margin_relaxed_steps} "
+                    f"step(s)" if np.isfinite(res.min_clearance_m) else ""))
         click.echo(f"  realized cost {res.realized_cost:.3f} vs predicted V(x0) {res.predicted_cost:.3f} "
-                   f"(ratio {out['cost_ratio']:.3f})")
-        click.echo(f"  step µs p50 {out['step_us']['p50']:.0f}, p99 {out['step_us']['p99']:.0f}, max "
-                   f"{out['step_us']['max']:.0f} (budget {res.budget_us:.0f}, overruns {res.overruns}); "
+                   f"(ratio {_fmt(out['cost_ratio'], '.3f')})")
+        click.echo(f"  step µs p50 {_fmt(out['step_us']['p50'], '.0f')}, p99 {_fmt(out['step_us']['p99'], '.0f')}, "
+                   f"max {_fmt(out['step_us']['max'], '.0f')} (budget {res.budget_us:.0f}, overruns {res.overruns}); "
                    f"statuses {res.statuses}")
         click.echo(f"  tables {tables_path} ({tables.sha256[:12]}…)")
+    if out["stop_reason"]:
+        click.echo(f"stopped: {out['stop_reason']} (--max-wall-s)", err=True)
     sys.exit(0 if res.reached else 1)
+
+
+def _has_campaign(scenario) -> bool:
+    import tomllib
+    try:
+        return "campaign" in tomllib.loads(Path(scenario).read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, ValueError):
+        return False                        # the scenario loader has already named the problem
+
+
+def _campaign_or_replay(cfg, ctl, tables, config, scenario, tables_path, as_json, plot, log_path, show_table,
+                        budget_us, max_wall_s, monte_carlo, seed, workers, executor, run_index, quiet):
+    """Campaign mode of asmpc-run: fly the runs and exit, or return run ``run_index`` as the
+    mission to fly alone (replay)."""
+    from asmpc.campaign import load_campaign, make_run, mission_problems, run_campaign, summarize
+    from asmpc.report.summary import to_json
+    try:
+        camp = load_campaign(scenario, len(cfg.model.state_names), segment_s=cfg.horizon.segment_s)
+    except ConfigError as e:
+        _fail(str(e))
+    if monte_carlo is not None and not 1 <= monte_carlo <= 10_000_000:
+        _fail(f"--monte-carlo {monte_carlo}: expected a number of runs in 1..10,000,000")
+    if seed is not None and seed < 0:
+        _fail(f"--seed {seed}: expected an integer >= 0")
+    runs = camp.runs if monte_carlo is None else monte_carlo
+    seed = camp.seed if seed is None else seed
+    if run_index is not None:
+        if not 0 <= run_index:
+            _fail(f"--run-index {run_index}: expected a run index >= 0")
+        sc, _kind = make_run(camp, seed, run_index, ctl.obstacle_margin_m)
+        return sc
+    for flag, given in (("--plot", plot), ("--log", log_path), ("--table", show_table)):
+        if given:
+            _fail(f"{flag} shows one mission: add --run-index I to replay run I of the campaign")
+    if workers is not None and not 1 <= workers <= 1024:
+        _fail(f"--workers {workers}: expected 1..1024 processes")
+    if executor is not None:
+        if not executor.startswith("dask://") or not executor[len("dask://"):].strip():
+            _fail(f"--executor {executor!r}: expected dask://HOST:PORT")
+        try:
+            import dask.distributed  # noqa: F401
+        except ImportError:
+            _fail("--executor dask://... needs dask.distributed: pip install 'asmpc[campaign]'")
+    kinds_with_base_start = [k.name for k in camp.kinds if k.start_ranges is None and k.starts is None
+                             and k.fixed_obstacles is None and k.obstacles is None]
+    if kinds_with_base_start:
+        probs = mission_problems(camp.base, ctl.obstacle_margin_m, camp.base.position_tolerance_m)
+        if probs:
+            _fail(f"{scenario}: [mission] (used by campaign kind {kinds_with_base_start[0]!r}): {probs[0]}")
+    kw = {} if budget_us is None else {"budget_us": budget_us}
+    t0 = __import__("time").monotonic()
+    try:
+        records = run_campaign(config, tables_path, scenario, seed, runs, workers, executor,
+                               progress=not quiet, controller_kwargs=kw, max_wall_s=max_wall_s)
+    except OSError as e:
+        _fail(f"--executor {executor}: cannot reach the scheduler ({e})")
+    stats = summarize(records, ctl.budget_us, seed)
+    stats = {"campaign": camp.name, "scenario": str(scenario), "tables": {"path": str(tables_path), "sha256": tables.sha256},
+             "wall_s": __import__("time").monotonic() - t0, **stats}
+    if as_json:
+        click.echo(to_json(stats))
+    else:
+        click.echo(_campaign_text(stats))
+    sys.exit(0 if not stats["failed"] else 1)
+
+
+def _campaign_text(s) -> str:
+    f = lambda v, spec=".3f": "-" if v is None else format(v, spec)   # noqa: E731
+    rows = [("all", s)] + list(s.get("by_kind", {}).items())
+    lines = [f"campaign {s['campaign']!r}, seed {s['seed']}: {s['runs']} runs in {s['wall_s']:.0f} s; "
+             f"success {100 * s['success_rate']:.1f}%, collisions {s['collisions']}, "
+             f"margin relaxed on {s['margin_relaxed_steps']} step(s)",
+             f"{'kind':<20} {'runs':>5} {'reached':>7} {'coll':>4} {'clear min':>9} {'T/Dubins p50':>12} "
+             f"{'p90':>6} {'max':>6} {'cost/V p50':>10} {'p90':>6} {'max':>6}"]
+    for name, b in rows:
+        tr, cr = b["time_ratio"], b["cost_ratio"]
+        lines.append(f"{name:<20} {b['runs']:>5} {b['reached']:>7} {b['collisions']:>4} "
+                     f"{f(b['min_clearance_m']['min'], '.2f'):>9} {f(tr['p50']):>12} {f(tr['p90']):>6} "
+                     f"{f(tr['max']):>6} {f(cr['p50']):>10} {f(cr['p90']):>6} {f(cr['max']):>6}")
+    us = s["step_us"]
+    lines.append(f"step µs p50 {f(us['p50'], '.0f')}, p99 {f(us['p99'], '.0f')}, p99.9 {f(us['p999'], '.0f')} "
+                 f"(budget {s['budget_us']:.0f}, overruns {s['overruns']}); statuses {s['statuses']}")
+    if s["failed"]:
+        shown = ", ".join(map(str, s["failed"][:20])) + (" …" if len(s["failed"]) > 20 else "")
+        lines.append(f"failed runs (replay one with --run-index I): {shown}")
+    return "\n".join(lines)
+
+
 if __name__ == "__main__":  # python -m asmpc.cli {build,run,inspect} ...
     import sys as _sys
     _cmd = _sys.argv.pop(1) if len(_sys.argv) > 1 else ""

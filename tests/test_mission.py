@@ -15,15 +15,12 @@ def mission(default_build, default_config):
     return run_mission(Controller(load_tables(default_build.path)), default_config.model, default_config.cost, sc)
 
 
-def test_thesis_5_6_2_reaches_the_target(mission):
+def test_thesis_5_6_2_example_reaches_the_target(mission):
+    """A smoke test of the example; closed-loop quality is asserted over seeded suites
+    (tests/test_campaign.py), not on this one mission."""
     assert mission.reached
     assert mission.final_position_error_m <= 0.25 and mission.final_heading_error_rad <= 0.2
     assert mission.collisions == 0 and mission.statuses == {"ok": mission.steps}
-
-
-def test_closed_loop_realises_the_value_function(mission):
-    """realized cost / V(x0) in [0.9, 1.1]: the loop achieves what the tables promised."""
-    assert 0.9 <= mission.realized_cost / mission.predicted_cost <= 1.1
 
 
 def test_default_build_converged_and_bounds_hold(default_build):
@@ -46,8 +43,14 @@ def test_noisy_mission_is_reproducible_with_a_seed(small_build, small_config, tm
     assert a.steps > 0
 
 
-def test_mission_with_online_obstacles_reaches_without_collision(default_build, default_config):
+def test_online_obstacles_detour_keeps_the_margin_and_masking_alone_does_not(default_build, default_config):
+    """With detour costs the vehicle turns away while margin-keeping paths exist: the margin is
+    never relaxed. With the mask alone (V does not know the obstacles) it drives into the
+    margin until no path keeps it: the issue-7 behaviour this test can tell apart."""
     sc = load_scenario_config(EXAMPLES / "obstacles.toml")
-    res = run_mission(Controller(load_tables(default_build.path)), default_config.model, default_config.cost, sc)
-    assert res.reached and res.collisions == 0 and res.min_clearance_m > 0
-    assert set(res.statuses) == {"ok"}
+    tables = load_tables(default_build.path)
+    res = run_mission(Controller(tables, budget_us=1e7), default_config.model, default_config.cost, sc)
+    assert res.reached and res.collisions == 0 and res.min_clearance_m >= 0.4
+    assert res.margin_relaxed_steps == 0 and set(res.statuses) == {"ok"}
+    blind = run_mission(Controller(tables, budget_us=1e7, detours=False), default_config.model, default_config.cost, sc)
+    assert blind.margin_relaxed_steps >= 1 and blind.min_clearance_m < 0.4

@@ -9,6 +9,7 @@ the same per-run results for the same seeds (only the measured step times differ
 from __future__ import annotations
 
 import math
+import multiprocessing
 import os
 import sys
 import time
@@ -45,14 +46,15 @@ def dubins_time_s(model, start, target) -> float | None:
     return dubins_length(start, target, v / w) / v
 
 
-def fly_run(config_path, tables_path, campaign_path, seed: int, index: int, controller_kwargs=None) -> dict:
-    """Generate and fly run ``index``; returns its result as a plain dict (never raises on
-    controller trouble; a mission that cannot be generated is reported in ``error``)."""
+def fly_run(config_path, tables_path, campaign_path, seed: int, index: int, controller_kwargs=None,
+            max_wall_s: float | None = None) -> dict:
+    """Generate and fly run ``index``; returns its result as a plain dict (controller trouble
+    is statused, never raised). ``max_wall_s``: the per-run wall-clock guard."""
     from asmpc.campaign.generate import make_run
     from asmpc.sim import run_mission
     cfg, ctl, camp = _setup(config_path, tables_path, campaign_path, controller_kwargs or {})
     sc, kind = make_run(camp, seed, index, ctl.obstacle_margin_m)
-    res = run_mission(ctl, cfg.model, cfg.cost, sc)
+    res = run_mission(ctl, cfg.model, cfg.cost, sc, max_wall_s=max_wall_s)
     return result_dict(index, kind, sc, res, dubins_time_s(cfg.model, sc.start, sc.target))
 
 
@@ -77,6 +79,7 @@ def result_dict(index, kind, sc, res, dubins_s) -> dict:
         "final_position_error_m": float(res.final_position_error_m),
         "final_heading_error_rad": float(res.final_heading_error_rad),
         "step_us": [float(x) for x in res.step_us],
+        "stop_reason": getattr(res, "stop_reason", "") or None,
     }
 
 
@@ -113,9 +116,11 @@ def _failed(r) -> bool:
 
 
 def run_campaign(config_path, tables_path, campaign_path, seed: int, runs: int, workers: int | None = None,
-                 executor: str | None = None, progress: bool = True, controller_kwargs=None) -> list:
+                 executor: str | None = None, progress: bool = True, controller_kwargs=None,
+                 max_wall_s: float | None = None) -> list:
     """Fly runs 0..runs-1 and return their records, in index order. ``executor``: None (a local
-    process pool of ``workers`` processes; 1 = in this process) or "dask://HOST:PORT"."""
+    process pool of ``workers`` processes; 1 = in this process) or "dask://HOST:PORT" (the
+    workers must be able to import asmpc and read the three files at the same paths)."""
     kw = dict(controller_kwargs or {})
     bar = Progress(runs, f"campaign seed {seed}", progress)
     args = (str(config_path), str(tables_path), str(campaign_path), int(seed))
@@ -124,7 +129,8 @@ def run_campaign(config_path, tables_path, campaign_path, seed: int, runs: int, 
         from dask.distributed import Client, as_completed
         address = executor[len("dask://"):] if executor.startswith("dask://") else executor
         with Client(address, timeout="30s") as client:
-            futs = client.map(fly_run, *[[a] * runs for a in args], range(runs), [kw] * runs, pure=False)
+            futs = client.map(fly_run, *[[a] * runs for a in args], range(runs), [kw] * runs,
+                              [max_wall_s] * runs, pure=False)
             for fut in as_completed(futs):
                 r = fut.result()
                 out[r["index"]] = r
@@ -133,11 +139,12 @@ def run_campaign(config_path, tables_path, campaign_path, seed: int, runs: int, 
     workers = workers or os.cpu_count() or 1
     if workers == 1 or runs == 1:
         for i in range(runs):
-            out[i] = fly_run(*args, i, kw)
+            out[i] = fly_run(*args, i, kw, max_wall_s)
             bar.update(_failed(out[i]))
         return out
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        futs = {pool.submit(fly_run, *args, i, kw): i for i in range(runs)}
+    # spawn, not fork: the parent may hold JAX's threads (a forked copy can deadlock)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futs = {pool.submit(fly_run, *args, i, kw, max_wall_s): i for i in range(runs)}
         from concurrent.futures import as_completed as done
         for fut in done(futs):
             r = fut.result()

@@ -153,10 +153,12 @@ def _kind(r: _Reader, index: int, n: int) -> Kind:
     return kind
 
 
-def load_campaign(path, n_states: int = 3, text: str | None = None) -> Campaign:
+def load_campaign(path, n_states: int = 3, text: str | None = None, **scenario_kw) -> Campaign:
     """Read a campaign file; raises :class:`~asmpc.config.ConfigError` naming file and key.
-    A mission file without ``[campaign]`` is a campaign of one kind: the mission itself."""
-    base = load_scenario_config(path, n_states, text)
+    A mission file without ``[campaign]`` is a campaign of one kind: the mission itself (its
+    runs differ by their noise seeds only). ``scenario_kw`` go to
+    :func:`~asmpc.config.load_scenario_config` (e.g. ``segment_s``)."""
+    base = load_scenario_config(path, n_states, text, **scenario_kw)
     source, _text, data = _parse_toml(path, text)
     r = _Reader(data, source)
     if "campaign" not in data:

@@ -9,10 +9,10 @@ its running cost up to k (V = 0 there), and the decision carries the controls up
 only (``Decision.duration_s``).
 
 Everything is in the vehicle's body frame at the step (cloud samples as stored): the target
-position is b = R(-θ)(p_t - p), and a sample p_k is inside the position tolerance when
-|p_k - b|² <= tol², i.e. |p_k|² - 2 p_k·b <= tol² - |b|² (two passes over precomputed
-|p_k|²). The heading test |wrap(θ - θ_t + θ_k)| <= tol_h runs only on the few paths that
-pass the position test. The check is skipped when the target is out of every path's reach.
+position is b = R(-θ)(p_t - p). A broad phase keeps the paths whose bounding box (fixed in
+the body frame, computed once) meets the square around the target disk; on those only,
+a sample p_k is inside when |p_k - b|² <= tol² and |wrap(θ - θ_t + θ_k)| <= tol_h. The
+check is skipped altogether when the target is out of every path's reach.
 """
 
 from __future__ import annotations
@@ -72,6 +72,9 @@ class TargetEntry:
         self.tol_p, self.tol_h = float(tol_p), float(tol_h)
         self.reach = float(np.sqrt(q1.max())) if q1.size else 0.0
         self._d2, self._tmp = buf
+        # per-path bounding boxes (body frame): the broad phase of :meth:`entries`
+        self.xmin, self.xmax = px1.min(axis=0), px1.max(axis=0)
+        self.ymin, self.ymax = py1.min(axis=0), py1.max(axis=0)
 
     def enabled(self) -> bool:
         return self.tol_p > 0.0 and self.tol_h > 0.0
@@ -82,21 +85,21 @@ class TargetEntry:
     def entries(self, bx: float, by: float, phi: float):
         """Paths that enter the target, for the target at (bx, by) in the body frame and the
         heading offset ``phi`` = θ - θ_target. Returns (paths, samples k >= 1, cost up to k)
-        as arrays (possibly empty)."""
-        d2, tmp = self._d2, self._tmp
-        np.multiply(self.px1, -2.0 * bx, out=d2)
-        np.add(d2, self.q1, out=d2)
-        np.multiply(self.py1, -2.0 * by, out=tmp)
-        np.add(d2, tmp, out=d2)
-        inside = d2 <= self.tol_p * self.tol_p - (bx * bx + by * by)       # (S-1, N)
-        cand = np.flatnonzero(inside.any(axis=0))
+        as arrays (possibly empty). Broad phase: paths whose bounding box meets the square
+        around the target disk; exact test sample by sample on those only."""
+        tol = self.tol_p
+        cand = np.flatnonzero((self.xmin <= bx + tol) & (self.xmax >= bx - tol) &
+                              (self.ymin <= by + tol) & (self.ymax >= by - tol))
+        empty = np.empty(0, dtype=np.intp)
         if cand.size == 0:
-            return cand, cand, np.empty(0)
+            return empty, empty, np.empty(0)
+        dx = self.px1[:, cand] - bx
+        dy = self.py1[:, cand] - by
+        inside = dx * dx + dy * dy <= tol * tol                            # (S-1, k)
         head = np.abs(np.remainder(self.th1[:, cand] + (phi + math.pi), TWO_PI) - math.pi)
-        ok = inside[:, cand] & (head <= self.tol_h)
+        ok = inside & (head <= self.tol_h)
         hit = ok.any(axis=0)
         if not hit.any():
-            empty = np.empty(0, dtype=np.intp)
             return empty, empty, np.empty(0)
         paths = cand[hit]
         first = ok[:, hit].argmax(axis=0)                  # first sample index in px1 (k - 1)

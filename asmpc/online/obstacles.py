@@ -158,29 +158,35 @@ class DetourCost:
         return math.hypot(bx - s * tx, by - s * ty) < R + self.reach
 
     def add(self, bx, by, R, tx, ty) -> None:
-        """Add the detour and barrier of disk (bx, by, R) to :attr:`penalty`."""
+        """Add the detour and barrier of disk (bx, by, R) to :attr:`penalty`. Cheap passes over
+        all points (no transcendental functions); square roots and angles on the subsets only."""
         now = time.perf_counter_ns()
         ex, ey = self.ex, self.ey
         ax, ay = ex - bx, ey - by
-        da = np.hypot(ax, ay)
-        inner = np.flatnonzero(da < R)
+        da2 = ax * ax + ay * ay
+        R2 = R * R
+        inner = np.flatnonzero(da2 < R2)
         if inner.size:
-            d = np.maximum(da[inner], 1e-12)
+            da = np.sqrt(da2[inner])
+            d = np.maximum(da, 1e-12)
             inward = np.maximum(-(self.hx[inner] * ax[inner] + self.hy[inner] * ay[inner]) / d, 0.0)
-            self.penalty[inner] += self.cost_per_m * (R - da[inner]) * (1.0 + inward)
-        dx, dy = tx - ex, ty - ey
+            self.penalty[inner] += self.cost_per_m * (R - da) * (1.0 + inward)
+        # the segment end -> target passes within R of the centre: closest point at s in [0, 1]
+        cx, cy = tx - bx, ty - by
+        dx, dy = cx - ax, cy - ay                   # target - end point
         L2 = dx * dx + dy * dy
-        s = np.clip((-ax * dx - ay * dy) / np.maximum(L2, 1e-300), 0.0, 1.0)
+        s = -(ax * dx + ay * dy)
+        np.divide(s, np.maximum(L2, 1e-300), out=s)
+        np.clip(s, 0.0, 1.0, out=s)
         qx, qy = ax + s * dx, ay + s * dy
-        idx = np.flatnonzero(qx * qx + qy * qy < R * R)
+        idx = np.flatnonzero(qx * qx + qy * qy < R2)
         if idx.size:
             pa, pb = ax[idx], ay[idx]
-            dai = np.maximum(da[idx], R)
-            cx, cy = tx - bx, ty - by
+            dai = np.sqrt(np.maximum(da2[idx], R2))
             db = max(math.hypot(cx, cy), R)
             ang = np.arctan2(np.abs(pa * cy - pb * cx), pa * cx + pb * cy)
             arc = np.maximum(ang - np.arccos(np.minimum(R / dai, 1.0)) - math.acos(min(R / db, 1.0)), 0.0)
-            length = np.sqrt(dai * dai - R * R) + math.sqrt(db * db - R * R) + R * arc
+            length = np.sqrt(dai * dai - R2) + math.sqrt(db * db - R2) + R * arc
             self.penalty[idx] += self.cost_per_m * np.maximum(length - np.sqrt(L2[idx]), 0.0)
         self.pass_ns = 0.8 * self.pass_ns + 0.2 * (time.perf_counter_ns() - now)
 
