@@ -20,6 +20,7 @@ import itertools
 import json
 import math
 import os
+import stat
 import tomllib
 from dataclasses import MISSING, asdict, dataclass, fields
 from pathlib import Path
@@ -196,7 +197,10 @@ def _parse_toml(path: Path | str, text: str | None):
             p = Path(path)
             if p.is_dir():
                 raise ConfigError(source, "<file>", source, "a config file (this is a directory)")
-            size = p.stat().st_size
+            st = p.stat()
+            if not stat.S_ISREG(st.st_mode):        # a FIFO or a device would block or never end
+                raise ConfigError(source, "<file>", source, "a regular file (not a FIFO, socket or device)")
+            size = st.st_size
             if size > MAX_CONFIG_BYTES:
                 raise ConfigError(source, "<file>", f"{size} bytes", f"a config file under {MAX_CONFIG_BYTES} bytes")
             raw = p.read_bytes()
@@ -294,6 +298,7 @@ class RuntimeConfig:
     chunk_size: int
     fallback_control: tuple[float, ...]
     obstacle_margin_m: float = 0.5      # clearance kept from obstacles known on line [m]
+    replan_s: float | None = None       # decide every replan_s <= Δ [s]; None: every Δ (the thesis's scheme)
 
 
 @dataclass(frozen=True)
@@ -364,7 +369,8 @@ class VehicleConfig:
                       "heading_scale_m": float(self.cloud.heading_scale_m)},
             "runtime": {"budget_us": float(self.runtime.budget_us), "chunk_size": int(self.runtime.chunk_size),
                         "fallback_control": f(self.runtime.fallback_control),
-                        "obstacle_margin_m": float(self.runtime.obstacle_margin_m)},
+                        "obstacle_margin_m": float(self.runtime.obstacle_margin_m),
+                        "replan_s": None if self.runtime.replan_s is None else float(self.runtime.replan_s)},
             "backward": None if self.backward is None else {
                 "target": {k: (x if isinstance(x, str) else float(x)) for k, x in asdict(self.backward.target).items()},
                 "horizon_s": float(self.backward.horizon_s)},
@@ -412,6 +418,19 @@ def _target(t: "_Reader", model, default_kind=None) -> TargetConfig:
     else:
         target = TargetConfig(kind)
     return target
+
+
+def _replan(rt: "_Reader", horizon) -> float | None:
+    """runtime.replan_s: a multiple of the cloud's path sample time, at most Δ; None = Δ."""
+    if rt.get("replan_s", None) is None:
+        return None
+    sample = horizon.segment_s / horizon.substeps_per_segment
+    v = float(rt.number("replan_s", low=0, low_open=True, high=horizon.delta_s, unit="s"))
+    k = v / sample
+    if abs(k - round(k)) > 1e-6 or round(k) < 1:
+        raise rt.error("replan_s", v, f"a multiple of the cloud's path sample time {sample:.6g} s "
+                       f"(horizon.delta_s / segments / RK4 steps per segment), at most Δ = {horizon.delta_s} s")
+    return v
 
 
 def _multiple(a: float, b: float) -> bool:
@@ -764,9 +783,10 @@ def load_vehicle_config(path, text: str | None = None) -> VehicleConfig:
         if not lo_u[i] - 1e-12 <= fb[i] <= hi_u[i] + 1e-12:
             raise rt.error("fallback_control", fb, f"controls inside the bounds {lo_u.tolist()} .. {hi_u.tolist()}")
     runtime = RuntimeConfig(float(rt.number("budget_us", 2000.0, low=0, low_open=True, high=1e7, unit="µs")),
-                            int(rt.number("chunk_size", 4096, integer=True, low=1, high=10_000_000)),
+                            int(rt.number("chunk_size", 256, integer=True, low=1, high=10_000_000)),
                             tuple(map(float, fb)),
-                            float(rt.number("obstacle_margin_m", 0.5, low=0, high=MAX_WORLD_M, unit="m")))
+                            float(rt.number("obstacle_margin_m", 0.5, low=0, high=MAX_WORLD_M, unit="m")),
+                            _replan(rt, horizon))
     rt.check_unknown()
     r.check_unknown()
     cfg = VehicleConfig(source, text, model, levels, horizon, cost, target, value, cloud, runtime,

@@ -48,14 +48,36 @@ def bench_asmpc(tables_path, repeats):
         ctl.step(s, target)
         cold.append(time.perf_counter() - t0)
     obs = [(5.0, 3.0, 1.0), (8.0, 5.0, 0.5)]
-    with_obs = []
-    for s in states[: repeats // 4]:
-        t0 = time.perf_counter()
-        ctl.step(s, target, obs)
-        with_obs.append(time.perf_counter() - t0)
-    return {"step": np.asarray(outer), "step_inner": np.asarray(inner), "step_obstacles": np.asarray(with_obs),
-            "step_cold": np.asarray(cold),
-            "cloud_points": len(ctl.tables.cloud_cost), "budget_us": ctl.budget_us}
+    out = {"step": np.asarray(outer), "step_inner": np.asarray(inner), "step_cold": np.asarray(cold),
+           "cloud_points": len(ctl.tables.cloud_cost), "budget_us": ctl.budget_us, "statuses": {}}
+
+    def timed(name, sts, obstacles, n):
+        ts, counts, ok_past = [], {}, 0
+        for s in sts[:n]:
+            t0 = time.perf_counter()
+            d = ctl.step(s, target, obstacles)
+            ts.append(time.perf_counter() - t0)
+            counts[d.status.value] = counts.get(d.status.value, 0) + 1
+            ok_past += int(d.status.value == "ok" and d.elapsed_us > ctl.budget_us)
+        out[name] = np.asarray(ts)
+        out["statuses"][name] = {**counts, "ok_past_budget": ok_past}
+
+    free = [s for s in states if min(np.hypot(s[0] - o[0], s[1] - o[1]) - o[2] for o in obs) > 0.6]
+    timed("step_obstacles", free, obs, repeats // 4)
+    # near the target: paths that enter it part-way are scored (issue 7)
+    near = np.column_stack([target[0] + rng.uniform(-2, 2, repeats), target[1] + rng.uniform(-2, 2, repeats),
+                            target[2] + rng.uniform(-1, 1, repeats)])
+    timed("step_near_target", near, None, repeats // 4)
+    # 20 obstacles scattered over the mission area, and 10,000 (as an array and as a list)
+    o20 = np.column_stack([rng.uniform(-1, 11, 60), rng.uniform(-1, 7, 60), rng.uniform(0.2, 0.6, 60)])
+    o20 = o20[np.hypot(o20[:, 0] - target[0], o20[:, 1] - target[1]) > o20[:, 2] + 0.8][:20]
+    clear20 = [s for s in states if (np.hypot(o20[:, 0] - s[0], o20[:, 1] - s[1]) - o20[:, 2]).min() > 0.6]
+    timed("step_20_obstacles", clear20, o20, repeats // 4)
+    o10k = np.column_stack([rng.uniform(-40, 50, 10000), rng.uniform(-40, 50, 10000), rng.uniform(0.02, 0.1, 10000)])
+    clear10k = [s for s in states[:400] if (np.hypot(o10k[:, 0] - s[0], o10k[:, 1] - s[1]) - o10k[:, 2]).min() > 0.2]
+    timed("step_10k_obstacles_array", clear10k, o10k, 200)
+    timed("step_10k_obstacles_list", clear10k, [tuple(o) for o in o10k.tolist()], 100)
+    return out
 
 
 def main(argv=None):
@@ -71,6 +93,10 @@ def main(argv=None):
     res = bench_asmpc(a.tables, a.repeats)
     rows.append((f"AS-MPC step ({res['cloud_points']} points)", res["step"]))
     rows.append(("AS-MPC step, 2 obstacles", res["step_obstacles"]))
+    rows.append(("AS-MPC step, near the target (entry)", res["step_near_target"]))
+    rows.append(("AS-MPC step, 20 obstacles", res["step_20_obstacles"]))
+    rows.append(("AS-MPC step, 10,000 obstacles (array)", res["step_10k_obstacles_array"]))
+    rows.append(("AS-MPC step, 10,000 obstacles (list)", res["step_10k_obstacles_list"]))
     rows.append(("AS-MPC step, cold cache", res["step_cold"]))
     for N in (5, 20):
         t, _ = run_osqp(N)
@@ -80,13 +106,24 @@ def main(argv=None):
     base = np.median(res["step"])
     print(f"\nonline step timings on {platform.node()} ({platform.processor() or platform.machine()}), "
           f"python {platform.python_version()}")
-    print(f"{'controller':42s} {'n':>6s} {'p50 µs':>10s} {'p99 µs':>10s} {'max µs':>10s} {'p50 / AS-MPC':>13s}")
+    print(f"{'controller':42s} {'n':>6s} {'p50 µs':>10s} {'p99 µs':>10s} {'p99.9 µs':>10s} {'max µs':>10s} "
+          f"{'p50 / AS-MPC':>13s}")
     out = {}
     for name, t in rows:
         r = np.median(t) / base
-        print(f"{name:42s} {len(t):6d} {pct(t, 50):10.1f} {pct(t, 99):10.1f} {1e6 * np.max(t):10.1f} {r:12.1f}x")
-        out[name] = {"n": len(t), "p50_us": pct(t, 50), "p99_us": pct(t, 99), "max_us": float(1e6 * np.max(t)),
-                     "ratio_p50": float(r)}
+        print(f"{name:42s} {len(t):6d} {pct(t, 50):10.1f} {pct(t, 99):10.1f} {pct(t, 99.9):10.1f} "
+              f"{1e6 * np.max(t):10.1f} {r:12.1f}x")
+        out[name] = {"n": len(t), "p50_us": pct(t, 50), "p99_us": pct(t, 99), "p999_us": pct(t, 99.9),
+                     "max_us": float(1e6 * np.max(t)), "ratio_p50": float(r)}
+    print(f"\nstatuses of the obstacle rows (budget {res['budget_us']:.0f} µs; 'ok_past_budget' must be 0):")
+    for name, counts in res["statuses"].items():
+        print(f"  {name:28s} {counts}")
+    out["statuses"] = res["statuses"]
+    b = res["budget_us"]
+    print(f"budget targets: p99.9 with 20 obstacles <= {b:.0f} µs "
+          f"({'met' if pct(res['step_20_obstacles'], 99.9) <= b else 'MISSED'}); 10,000 obstacles max <= 1.5 x budget: "
+          f"array {'met' if 1e6 * res['step_10k_obstacles_array'].max() <= 1.5 * b else 'MISSED'}, "
+          f"list {'met' if 1e6 * res['step_10k_obstacles_list'].max() <= 1.5 * b else 'MISSED'}")
     nm = out[rows[-1][0]]
     delta = 2.0
     per_s = (nm["p50_us"] / 0.1) / (out[rows[0][0]]["p50_us"] / delta)

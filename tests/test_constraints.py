@@ -86,7 +86,7 @@ def test_runtime_masks_paths_through_compiled_obstacles_and_the_mission_avoids_t
     from tests.conftest import EXAMPLES
     cfg = load_vehicle_config("d.toml", text=_with(small_config_text, OBSTACLE))
     build_tables(cfg, tmp_path / "t.h5")
-    ctl = Controller(load_tables(tmp_path / "t.h5"))
+    ctl = Controller(load_tables(tmp_path / "t.h5"), budget_us=1e7)
     target = (2.0, 1.0, np.pi / 2)                  # the obstacle sits 3 m ahead of the target pose
     (ox, oy, r), = ctl.compiled_obstacles_world(target)
     assert (ox, oy, r) == pytest.approx((2.0, 4.0, 1.0))

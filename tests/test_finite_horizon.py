@@ -64,7 +64,7 @@ def test_unicycle_as_mpc_with_v_t_takes_the_brute_force_first_decision(vt_tables
     t = vt_tables
     assert t.value_kind == "finite_horizon" and list(t.times_s) == [0.0, 2.0, 4.0]
     np.testing.assert_array_equal(t.V, t.V_T[1])
-    ctl = Controller(t)
+    ctl = Controller(t, budget_us=1e7)
     P, C = t.cloud_points, t.cloud_cost
 
     def g(e):

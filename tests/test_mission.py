@@ -12,7 +12,7 @@ from tests.conftest import EXAMPLES
 @pytest.fixture(scope="module")
 def mission(default_build, default_config):
     sc = load_scenario_config(EXAMPLES / "thesis_5_6_2.toml")
-    return run_mission(Controller(load_tables(default_build.path)), default_config.model, default_config.cost, sc)
+    return run_mission(Controller(load_tables(default_build.path), budget_us=1e7), default_config.model, default_config.cost, sc)
 
 
 def test_thesis_5_6_2_example_reaches_the_target(mission):

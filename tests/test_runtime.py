@@ -14,7 +14,7 @@ TARGET = (3.0, 2.0, 1.0)
 
 @pytest.fixture(scope="module")
 def ctl(small_tables):
-    return Controller(small_tables)
+    return Controller(small_tables, budget_us=1e7)   # no budget cut on a loaded machine (tested apart)
 
 
 def _to_target_frame(tables, state, target, p):
@@ -92,7 +92,7 @@ def test_decision_is_invariant_under_a_rigid_motion_of_state_and_target(ctl):
 
 
 def test_obstacles_mask_points_whose_path_enters_them(small_tables):
-    ctl = Controller(small_tables, obstacle_margin_m=0.0, detours=False)
+    ctl = Controller(small_tables, obstacle_margin_m=0.0, detours=False, budget_us=1e7)
     s = (0.0, 0.0, 0.0)
     free = ctl.step(s, TARGET)
     ox, oy = free.predicted_state[:2]
@@ -180,7 +180,7 @@ def test_state_outside_the_table_gets_a_fallback_with_a_prediction(ctl, small_ta
 
 
 def test_paths_keep_the_clearance_margin_and_it_is_relaxed_only_when_needed(small_tables):
-    ctl = Controller(small_tables, obstacle_margin_m=0.5)
+    ctl = Controller(small_tables, obstacle_margin_m=0.5, budget_us=1e7)
     s = (0.0, 0.0, 0.0)
     ox, oy = ctl.step(s, TARGET).predicted_state[:2]
     d = ctl.step(s, TARGET, [(ox, oy, 0.3)])
@@ -191,7 +191,7 @@ def test_paths_keep_the_clearance_margin_and_it_is_relaxed_only_when_needed(smal
     assert d.status is Status.OK and "relaxed" not in d.message
     # facing an obstacle 3 m ahead with a 5 m margin: every path (speed >= α) approaches it,
     # none touches it, so the margin is relaxed and the radius alone is kept
-    wide = Controller(small_tables, obstacle_margin_m=5.0)
+    wide = Controller(small_tables, obstacle_margin_m=5.0, budget_us=1e7)
     d = wide.step(s, TARGET, [(3.0, 0.0, 0.5)])
     assert d.status is Status.MARGIN_RELAXED and d.margin_relaxed and "relaxed" in d.message
     p = small_tables.cloud_paths[d.index]

@@ -142,8 +142,10 @@ def run_campaign(config_path, tables_path, campaign_path, seed: int, runs: int, 
             out[i] = fly_run(*args, i, kw, max_wall_s)
             bar.update(_failed(out[i]))
         return out
-    # spawn, not fork: the parent may hold JAX's threads (a forked copy can deadlock)
-    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+    # fork is cheap, but a forked copy of a process running JAX's threads can deadlock: spawn
+    # then (a script that imports JAX and calls this needs the `if __name__ == "__main__":` guard)
+    method = "spawn" if "jax" in sys.modules else "fork"
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context(method)) as pool:
         futs = {pool.submit(fly_run, *args, i, kw, max_wall_s): i for i in range(runs)}
         from concurrent.futures import as_completed as done
         for fut in done(futs):

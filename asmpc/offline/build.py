@@ -5,9 +5,12 @@ from __future__ import annotations
 import dataclasses
 import json
 import platform
+import os
 import socket
 import sys
 import time
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -24,6 +27,9 @@ from asmpc.models import QuadraticRunningCost
 from asmpc.offline.horizon import solve_finite_horizon, terminal_quadratic
 from asmpc.offline.value import (GridTooLarge, ValueSolution, choose_method, estimate_bytes, problem_from_config,
                                  solve_value)
+
+if TYPE_CHECKING:
+    from asmpc.config import VehicleConfig
 
 
 class BuildError(ValueError):
@@ -80,7 +86,9 @@ def prepare_output(out) -> None:
 
 
 @float64
-def build_tables(cfg, out, *, progress: bool = False, devices=None, log=None, signing_key=None) -> BuildResult:
+def build_tables(cfg: VehicleConfig, out: str | os.PathLike, *, progress: bool = False,
+                 devices: Sequence[Any] | None = None, log: Callable[[str], None] | None = None,
+                 signing_key: Any = None) -> BuildResult:
     """Compile ``cfg`` (a VehicleConfig) into the artifact ``out``; returns what was built.
 
     ``out`` is checked writable before the work starts. The written file is verified with
@@ -181,7 +189,8 @@ def build_tables(cfg, out, *, progress: bool = False, devices=None, log=None, si
                    "heading_scale_m": cfg.cloud.heading_scale_m, "reference_points": len(ref.cost),
                    "reference_levels": np.asarray(cfg.cloud.reference_levels, np.int64)},
         "/runtime": {"budget_us": cfg.runtime.budget_us, "chunk_size": cfg.runtime.chunk_size,
-                     "obstacle_margin_m": cfg.runtime.obstacle_margin_m},
+                     "obstacle_margin_m": cfg.runtime.obstacle_margin_m,
+                     "replan_s": h.delta_s if cfg.runtime.replan_s is None else cfg.runtime.replan_s},
         "/controls": {"levels_per_axis": np.asarray(cfg.control_levels, np.int64)},
         "/build": {"seconds": seconds, "cloud_seconds": t_cloud, "value_seconds": value.seconds,
                    "stencil_seconds": value.stencil_seconds, "devices": value.devices,

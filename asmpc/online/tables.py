@@ -47,6 +47,7 @@ class Tables:
     backward: dict | None = None                                 # its set, horizon
     compiled_obstacles: tuple = ()        # circles (x, y, r) in the target frame, compiled into V
     obstacle_margin_m: float = 0.0        # clearance kept from on-line obstacles [m]
+    replan_s: float | None = None         # the controller decides every replan_s [s] (None: every Δ)
     signed_by: str | None = None          # key id (hex) of the trusted key that signed the file
 
     @property
@@ -197,6 +198,7 @@ def _tables(path, art) -> Tables:
     budget_us = _number(path, "/runtime", rt, "budget_us", positive=True)
     chunk_size = _number(path, "/runtime", rt, "chunk_size", positive=True, integer=True)
     margin = _number(path, "/runtime", rt, "obstacle_margin_m", nonneg=True, default=0.0)
+    replan = _number(path, "/runtime", rt, "replan_s", positive=True, default=delta_s)
     times_s = None
     if "times_s" in val:
         times_s = np.asarray(val["times_s"], dtype=np.float64)
@@ -218,4 +220,4 @@ def _tables(path, art) -> Tables:
                   budget_us=float(budget_us), chunk_size=int(chunk_size), attrs=a,
                   V_T=V_T, times_s=times_s, time_to_reach=ttr,
                   compiled_obstacles=_compiled_obstacles(path, val),
-                  obstacle_margin_m=float(margin), backward=backward, signed_by=art.signed_by)
+                  obstacle_margin_m=float(margin), replan_s=float(replan), backward=backward, signed_by=art.signed_by)

@@ -32,7 +32,7 @@ def artifact_summary(tables) -> dict:
                   "hausdorff_estimate": a["/cloud"]["hausdorff_estimate"],
                   "reference_points": a["/cloud"].get("reference_points")},
         "runtime": {"budget_us": tables.budget_us, "chunk_size": tables.chunk_size,
-                    "obstacle_margin_m": tables.obstacle_margin_m},
+                    "obstacle_margin_m": tables.obstacle_margin_m, "replan_s": tables.replan_s},
         "build": dict(a["/build"]),
         "finite_horizon": (None if tables.V_T is None else
                            {"times_s": [float(t) for t in tables.times_s], "tables": int(tables.V_T.shape[0])}),
@@ -58,7 +58,7 @@ def format_summary(s: dict) -> str:
         f"                ε = {c['epsilon']:.3f}; Hausdorff estimate {c['hausdorff_estimate']:.3f} "
         f"(bound ε Δ e^(K Δ) = {c['hausdorff_bound']:.3f})",
         f"  runtime       budget {s['runtime']['budget_us']:.0f} µs, chunk {s['runtime']['chunk_size']}, "
-        f"obstacle margin {s['runtime']['obstacle_margin_m']} m",
+        f"obstacle margin {s['runtime']['obstacle_margin_m']} m, replan every {s['runtime']['replan_s']} s",
         f"  build         {b['seconds']:.1f} s (cloud {b['cloud_seconds']:.1f} s, value {b['value_seconds']:.1f} s) "
         f"on {b['devices']} {b['platform']} device(s), {b['dtype']}, jax {b['jax_version']}",
     ]
