@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 TABLES := build/unicycle.h5
 
-.PHONY: install demo test test-all bench accuracy clean
+.PHONY: install demo test test-all bench accuracy clean fuzz
 
 install: $(STAMP)
 
@@ -33,6 +33,11 @@ test-all: $(STAMP)
 bench: $(TABLES)
 	$(BIN)/python benchmarks/bench_online.py --tables $(TABLES)
 	$(BIN)/python benchmarks/bench_offline.py --tables $(TABLES)
+
+# >= 1e5 Controller.step calls over every input class (benchmarks/fuzz_runtime.py, seeded): exceptions,
+# OK decisions into an obstacle, statuses per class; exit 1 if any check fails. FUZZ_ARGS=--json etc.
+fuzz: $(TABLES)
+	$(BIN)/python benchmarks/fuzz_runtime.py --tables $(TABLES) --calls 120000 $(FUZZ_ARGS)
 
 clean:
 	rm -rf build .pytest_cache

@@ -31,6 +31,8 @@ MAX_OBSTACLES = 10_000       # more is refused (it also bounds an endless genera
 FAR_M = 1e6                  # beyond this distance from the vehicle a centre is "far" [m]
 _REAL_KINDS = "fiu"          # numpy dtype kinds accepted: float, signed and unsigned int
 _isfinite = math.isfinite
+# element types converted on the fast path (bool is not int here: type(True) is bool)
+_FAST_TYPES = frozenset({float, int, np.float64, np.float32, np.int64, np.int32})
 
 
 def _kind(v) -> str:
@@ -43,11 +45,14 @@ def _a(v) -> str:
     return ("an " if n[:1].lower() in "aeiou" else "a ") + n
 
 
+_CONCRETE_REAL = (float, int, np.floating, np.integer)     # cheap isinstance before the ABC
+
+
 def _real(e, i: int):
     """Element ``i`` of a pose as a finite Python float, or (None, reason)."""
     if isinstance(e, (bool, np.bool_)):
         return None, f"element {i} is a bool"
-    if not isinstance(e, numbers.Real):
+    if not (isinstance(e, _CONCRETE_REAL) or isinstance(e, numbers.Real)):
         return None, f"element {i} is {_a(e)}, not a real number"
     try:
         f = float(e)
@@ -96,6 +101,14 @@ def parse_pose(v):
                 if (x - x) + (y - y) + (th - th) == 0.0:      # NaN unless all three are finite
                     return (x, y, th), None
                 return None, "not all finite"
+            if type(x) in _FAST_TYPES and type(y) in _FAST_TYPES and type(th) in _FAST_TYPES:
+                try:
+                    x, y, th = float(x), float(y), float(th)
+                except OverflowError:
+                    pass                                        # the slow path says which
+                else:
+                    if (x - x) + (y - y) + (th - th) == 0.0:
+                        return (x, y, th), None
     elif t is np.ndarray and v.shape == (3,) and v.dtype.char == "d":
         x, y, th = v.tolist()
         if (x - x) + (y - y) + (th - th) == 0.0:
@@ -169,13 +182,22 @@ def parse_obstacles(obstacles):
         if (t is list or t is tuple) and len(obstacles) <= MAX_OBSTACLES:
             if not obstacles:
                 return None, None
-            rows = []
-            for i, o in enumerate(obstacles):
-                p, why = _parse_row(o, i)
-                if why is not None:
-                    return None, why
-                rows.append(p)
-            return np.array(rows, dtype=np.float64), None
+            for o in obstacles:         # fast path: tuples of 3 finite Python floats, r >= 0
+                if type(o) is tuple and len(o) == 3:
+                    x, y, r = o
+                    if (type(x) is float and type(y) is float and type(r) is float
+                            and (x - x) + (y - y) + (r - r) == 0.0 and r >= 0.0):
+                        continue
+                break
+            else:
+                return np.array(obstacles, dtype=np.float64), None
+        elif t is np.ndarray and obstacles.dtype.char == "d" and obstacles.ndim == 2 and obstacles.shape[1] == 3 \
+                and 0 < len(obstacles) <= 32:
+            for x, y, r in obstacles.tolist():      # fast path: a small float64 (k, 3) array
+                if not ((x - x) + (y - y) + (r - r) == 0.0 and r >= 0.0):
+                    break
+            else:
+                return obstacles, None
         return _parse_obstacles_slow(obstacles)
     except Exception as exc:        # a generator that raises, an __iter__ that fails, ...
         return None, f"unreadable ({_kind(exc)}: {_short(exc)})"
