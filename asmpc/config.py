@@ -580,6 +580,12 @@ def check_work(cfg: "VehicleConfig") -> WorkEstimate:
         raise ConfigError(src, "horizon.integration_step_s", cfg.horizon.integration_step_s,
                           f"a coarser step or fewer sequences: the clouds need {w.cloud_steps:.3g} RK4 steps "
                           f"> {MAX_CLOUD_STEPS:.3g}")
+    if w.dp_bytes + w.cloud_bytes > w.memory_limit_bytes:
+        raise ConfigError(src, "value.points", list(cfg.value.grid.shape),
+                          f"a build that fits the memory allowed: about {(w.dp_bytes + w.cloud_bytes) / 2**30:.2f} GiB "
+                          f"(DP {w.dp_bytes / 2**30:.2f}, clouds {w.cloud_bytes / 2**30:.2f}) > "
+                          f"{w.memory_limit_bytes / 2**30:.2f} GiB (value.max_memory_gb or 80% of physical memory); "
+                          f"coarsen the grid or use fewer controls")
     if w.cells > MAX_CELLS:
         raise ConfigError(src, "value.points", list(cfg.value.grid.shape),
                           f"at most {MAX_CELLS:.3g} grid nodes (got {w.cells:.3g})")
@@ -590,12 +596,6 @@ def check_work(cfg: "VehicleConfig") -> WorkEstimate:
     if w.dp_rk4 > MAX_DP_RK4:
         raise ConfigError(src, "value.substeps", cfg.value.substeps,
                           f"fewer substeps: grid nodes x controls x substeps = {w.dp_rk4:.3g} > {MAX_DP_RK4:.3g}")
-    if w.dp_bytes + w.cloud_bytes > w.memory_limit_bytes:
-        raise ConfigError(src, "value.points", list(cfg.value.grid.shape),
-                          f"a build that fits the memory allowed: about {(w.dp_bytes + w.cloud_bytes) / 2**30:.2f} GiB "
-                          f"(DP {w.dp_bytes / 2**30:.2f}, clouds {w.cloud_bytes / 2**30:.2f}) > "
-                          f"{w.memory_limit_bytes / 2**30:.2f} GiB (value.max_memory_gb or 80% of physical memory); "
-                          f"coarsen the grid or use fewer controls")
     return w
 
 

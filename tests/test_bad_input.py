@@ -166,6 +166,15 @@ def test_binary_config_exits_2(tmp_path):
     assert r.returncode == 2 and str(p) in r.stderr and "Traceback" not in r.stderr
 
 
+def test_config_that_is_a_fifo_or_a_device_is_refused_without_blocking(tmp_path):
+    fifo = tmp_path / "cfg.toml"
+    os.mkfifo(fifo)
+    for p in (fifo, "/dev/zero", tmp_path):
+        with pytest.raises(ConfigError, match="expected a (regular file|config file)") as e:
+            load_vehicle_config(p)
+        assert str(p) in str(e.value)
+
+
 @pytest.mark.parametrize("case", [c for c in CASES if c[0] in ("max_speed_inf", "dt_4e5", "levels_1000",
                                                              "substeps_1e9", "bounds_1e300", "double_integrator",
                                                              "param_wrong_name")], ids=lambda c: c[0])

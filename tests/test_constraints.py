@@ -62,9 +62,17 @@ def test_obstacle_covering_the_target_is_refused(small_config_text):
 
 def test_grid_too_large_is_refused_before_allocation(small_config_text):
     text = edit_toml(small_config_text, points="[2001, 2001, 512]")
-    cfg = load_vehicle_config("f.toml", text=text)
+    # the config reader refuses it first (docs/config.md, "Checks before any work") ...
+    with pytest.raises(ConfigError, match=r"value\.points = \[2001, 2001, 512\]: expected a build that fits the "
+                                          r"memory allowed: about [0-9.]+ GiB"):
+        load_vehicle_config("f.toml", text=text)
+    # ... and the DP's own guard still holds for problems built in Python
+    import dataclasses
+    from asmpc.numerics import GridSpec
+    p = problem_from_config(load_vehicle_config("f.toml", text=small_config_text))
+    big = dataclasses.replace(p, grid=GridSpec(p.grid.lower, p.grid.upper, (2001, 2001, 512), p.grid.periodic))
     with pytest.raises(GridTooLarge, match=r"needs about [0-9.]+ GiB, more than the [0-9.]+ GiB allowed"):
-        solve_value(problem_from_config(cfg))
+        solve_value(big)
 
 
 def test_cli_refuses_a_too_large_grid_with_exit_2(small_config_text, tmp_path):
