@@ -442,3 +442,26 @@ def test_config_fuzz_gives_no_traceback_and_no_hang(small_config_text, tmp_path)
     for p in rng.sample(refused_files, 6):
         r = cli("build", p, "-o", tmp_path / "out.h5", "--quiet", timeout=30)
         assert r.returncode == 2 and str(p) in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+def test_mission_fuzz_gives_no_traceback(default_config, tmp_path):
+    """150 seeded mutations of the mission file through load_scenario_config (as asmpc-run
+    calls it, with the vehicle's segment): only ConfigError or success."""
+    rng = random.Random(5)
+    text = MISSION.read_text() + "\n[[obstacles]]\ncenter = [5.0, 3.0]\nradius = 1.0\n\n[noise]\nseed = 1\n"
+    base = tomllib.loads(text)
+    crashes, refused_n = [], 0
+    for i in range(150):
+        kind, content = _mutate(base, text, rng)
+        p = tmp_path / f"s{i}.toml"
+        p.write_bytes(content if isinstance(content, bytes) else content.encode("utf-8", "surrogatepass"))
+        try:
+            load_scenario_config(p, 3, segment_s=default_config.horizon.segment_s)
+        except ConfigError as e:
+            refused_n += 1
+            assert str(p) in str(e)
+            assert_clean(str(e))
+        except Exception as e:  # noqa: BLE001
+            crashes.append((i, kind, f"{type(e).__name__}: {e}"))
+    assert not crashes, crashes[:10]
+    assert refused_n >= 75
