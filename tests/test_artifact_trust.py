@@ -93,17 +93,23 @@ def _attacker_reseal(path, digests=None):
             if not isinstance(obj, h5py.Dataset):
                 return
             if p in digests:
-                obj.attrs["sha256"] = digests[p]
+                obj.attrs["sha256"] = fixed(digests[p])
             elif obj.dtype.kind in "fiub" and obj.id.get_create_plist().get_layout() != h5py.h5d.VIRTUAL \
                     and obj.id.get_create_plist().get_external_count() == 0 and obj.id.get_storage_size() > 0:
-                obj.attrs["sha256"] = aio.dataset_digest(obj[()])
+                obj.attrs["sha256"] = fixed(aio.dataset_digest(obj[()]))
         f.visititems(visit)
-        if isinstance(f.attrs.get("config_toml"), str):
+        cfg = f.attrs.get("config_toml")
+        if isinstance(cfg, bytes):
             import hashlib
-            f.attrs["config_sha256"] = hashlib.sha256(f.attrs["config_toml"].encode()).hexdigest()
-        f.attrs["structure_sha256"] = aio._file_structure_digest(f)
-        f.attrs["attributes_sha256"] = aio._attributes_digest(f)
+            f.attrs["config_sha256"] = fixed(hashlib.sha256(cfg).hexdigest())
+        f.attrs["structure_sha256"] = fixed(aio._file_structure_digest(f))
+        f.attrs["attributes_sha256"] = fixed(aio._attributes_digest(f))
     seal_file(path)
+
+
+def fixed(v):
+    """A string as the writer stores it (fixed-length UTF-8); anything else unchanged."""
+    return aio._attr_value(v)
 
 
 def _all_attributes(path):
@@ -126,7 +132,7 @@ def _mutated(v):
     if isinstance(v, bytes):
         v = v.decode()
     if isinstance(v, str):
-        return v + " "
+        return fixed(v + " ")
     if isinstance(v, (bool, np.bool_)):
         return not bool(v)
     if isinstance(v, np.ndarray):
@@ -179,8 +185,8 @@ def _edit_matrix(src: Path, out: Path) -> dict:
     with h5py.File(p, "r+") as f:
         x = np.arange(5.0)
         f["/cloud/extra"] = x
-        f["/cloud/extra"].attrs["sha256"] = aio.dataset_digest(x)
-        f["/cloud/extra"].attrs["units"] = ""
+        f["/cloud/extra"].attrs["sha256"] = fixed(aio.dataset_digest(x))
+        f["/cloud/extra"].attrs["units"] = fixed("")
     p = case("add attribute /@extra")
     with h5py.File(p, "r+") as f:
         f.attrs["extra"] = 1
@@ -339,6 +345,11 @@ def structural(small_build, tmp_path_factory):
         f["/cloud/t"] = np.dtype("f8")
     _attacker_reseal(p)
     cases["structure-named-datatype"] = p
+    p = _copy(src, d / "vlen.h5")
+    with h5py.File(p, "r+") as f:
+        f["/model"].attrs["name"] = "unicycle"        # h5py writes a str as a variable-length string
+    _attacker_reseal(p)
+    cases["dtype-variable-length-string"] = p
     p = _copy(src, d / "deep.h5")
     with h5py.File(p, "r+") as f:
         f.create_group("/a/b/c/d/e/f/g/h/i/j")
@@ -397,7 +408,7 @@ def _set(dpath, fn):
 
 def _attr(group, name, value):
     def edit(f):
-        f[group].attrs[name] = value
+        f[group].attrs[name] = fixed(value)
     return edit
 
 
@@ -527,6 +538,7 @@ def test_trusted_keys_refuse(small_build, keys, tmp_path, how, check):
         with h5py.File(p, "r+") as f:
             f["/runtime"].attrs["budget_us"] = 1e9
         _attacker_reseal(p)
+        assert load_tables(p).budget_us == 1e9          # the edit itself is well-formed
         if how == "edited, signature kept":       # new digest, old key id and signature, header digest fixed
             import hashlib
             head = bytearray(p.read_bytes()[:HEADER_BYTES])
@@ -665,3 +677,14 @@ def test_asmpc_build_exits_2_on_a_post_build_refusal(small_config_text, tmp_path
     assert r.exit_code == 2, r.output
     assert out.read_bytes() == b"previous build"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.h5", "small.toml"]
+
+
+def test_keygen_command(tmp_path):
+    key = tmp_path / "fleet"
+    cmd = [sys.executable, "-m", "asmpc.artifacts_schema.seal", "keygen", str(key)]
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0 and "key id" in r.stdout, r.stderr
+    assert key.stat().st_mode & 0o777 == 0o600 and b"PRIVATE KEY" in key.read_bytes()
+    assert b"PUBLIC KEY" in (tmp_path / "fleet.pub").read_bytes()
+    again = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+    assert again.returncode == 2 and "not overwriting" in again.stderr

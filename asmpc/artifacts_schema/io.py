@@ -10,14 +10,17 @@ Reading verifies in layers (docs/artifact_schema.md, "Checks, in order"):
 3. the HDF5 structure, before any dataset is read (after a bytes-level superblock check
    just before libhdf5 opens the file): hard links only, no virtual datasets, no external
    storage, no filters, contiguous or compact storage that holds exactly the declared
-   bytes inside the file, plain numeric types, bounded attributes;
+   bytes inside the file, plain numeric types, bounded attributes, fixed-length strings
+   only (libhdf5's global-heap parser is never reached);
 4. the schema: format, schema_version, required groups/attributes/datasets, the structure
    digest (every group and dataset, their types and shapes), every shape against the
    symbols of the layout (n, m, grid, K, N, S);
 5. the content: every dataset against its SHA-256, the attribute digest, the config digest.
 
 The bytes HDF5 parses are the bytes that were hashed (the in-memory copy), so a file
-changed after the check cannot slip unverified metadata into the parser.
+changed after the check cannot slip unverified metadata into the parser. Dataset arrays
+are read-only views of those bytes (libhdf5 parses metadata only), so a load holds about
+one file size in memory, whatever it refuses.
 """
 
 from __future__ import annotations
@@ -61,7 +64,7 @@ def dataset_digest(arr: np.ndarray) -> str:
     h = hashlib.sha256()
     h.update(a.dtype.str.encode())
     h.update(repr(tuple(a.shape)).encode())
-    h.update(a.tobytes())
+    h.update(memoryview(a.reshape(-1)).cast("B") if a.size else b"")     # the C-order bytes, no copy
     return h.hexdigest()
 
 
@@ -171,6 +174,16 @@ def check_writable(path) -> None:
     probe.unlink()
 
 
+def _attr_value(v):
+    """Strings are stored fixed-length (UTF-8 bytes), never variable-length: a variable-length
+    string lives in HDF5's global heap, whose parser libhdf5 can be driven to hang or to
+    allocate gigabytes by a single flipped length (measured by benchmarks/bench_tamper.py)."""
+    if isinstance(v, str):
+        b = v.encode("utf-8")
+        return np.array(b, dtype=f"S{max(1, len(b))}")
+    return v
+
+
 def write_artifact(path, datasets: dict, attrs: dict, *, signing_key=None, verify=None) -> str:
     """Write ``datasets`` {path: array} and ``attrs`` {group: {name: value}} atomically, sealed.
 
@@ -189,16 +202,16 @@ def write_artifact(path, datasets: dict, attrs: dict, *, signing_key=None, verif
             for group, a in attrs.items():
                 g = f.require_group(group) if group != "/" else f
                 for k, v in a.items():
-                    g.attrs[k] = v
+                    g.attrs[k] = _attr_value(v)
             for dpath, arr in datasets.items():
                 arr = np.asarray(arr)
                 ds = f.create_dataset(dpath, data=arr)   # contiguous, uncompressed
-                ds.attrs["sha256"] = dataset_digest(arr)
-                ds.attrs["units"] = {**DATASETS, **OPTIONAL_DATASETS}.get(dpath, ("", "", "", ""))[2]
-            f.attrs["format"] = FORMAT
+                ds.attrs["sha256"] = _attr_value(dataset_digest(arr))
+                ds.attrs["units"] = _attr_value({**DATASETS, **OPTIONAL_DATASETS}.get(dpath, ("", "", "", ""))[2])
+            f.attrs["format"] = _attr_value(FORMAT)
             f.attrs["schema_version"] = SCHEMA_VERSION
-            f.attrs["structure_sha256"] = _file_structure_digest(f)
-            f.attrs["attributes_sha256"] = _attributes_digest(f)
+            f.attrs["structure_sha256"] = _attr_value(_file_structure_digest(f))
+            f.attrs["attributes_sha256"] = _attr_value(_attributes_digest(f))
             f.flush()
         _seal.seal_file(tmp, signing_key)       # fsyncs
         if verify is not None:
@@ -415,9 +428,13 @@ def _read_attrs(path, name, obj) -> dict:
         raise ArtifactError(path, "size", f"{name} has {len(names)} attributes (max {MAX_ATTRIBUTES})")
     for k in names:
         aid = h5py.h5a.open(obj.id, k.encode())
-        cls = aid.get_type().get_class()
+        tid = aid.get_type()
+        cls = tid.get_class()
         if cls not in _ATTR_CLASSES:
             raise ArtifactError(path, "dtype", f"attribute {name}@{k} has HDF5 type class {cls}")
+        if cls == h5py.h5t.STRING and tid.is_variable_str():
+            raise ArtifactError(path, "dtype", f"attribute {name}@{k} is a variable-length string; artifacts "
+                                               "store fixed-length strings (the global heap is never parsed)")
         space = aid.get_space()
         n = 1 if space.get_simple_extent_type() == h5py.h5s.SCALAR else math.prod(space.shape or (0,))
         if n * aid.get_type().get_size() > MAX_ATTRIBUTE_BYTES or aid.get_storage_size() > MAX_ATTRIBUTE_BYTES:
@@ -490,7 +507,7 @@ def read_artifact(path, *, trusted_keys=None, max_bytes=None) -> Artifact:
         raise ArtifactError(path, "readable", f"not a readable HDF5 file: {type(e).__name__}: {e}") from None
     try:
         with f:
-            attrs, datasets = _read_verified(path, f, len(raw), cap)
+            attrs, datasets = _read_verified(path, f, raw, cap)
     except ArtifactError:
         raise
     except MemoryError:
@@ -502,8 +519,8 @@ def read_artifact(path, *, trusted_keys=None, max_bytes=None) -> Artifact:
     return Artifact(str(path), sha, datasets, attrs, s.key_id.hex() if (trusted_keys is not None) else None)
 
 
-def _read_verified(path, f, file_bytes, cap):
-    groups, dsets = _walk(path, f, file_bytes, cap)
+def _read_verified(path, f, raw, cap):
+    groups, dsets = _walk(path, f, len(raw), cap)
     root = groups["/"]
     structure = _structure_items(list(groups), {k: (v[0].dtype.str, v[1]) for k, v in dsets.items()})
     fmt = root.get("format", "")
@@ -532,12 +549,21 @@ def _read_verified(path, f, file_bytes, cap):
     datasets = {}
     for dpath, (ds, shape, dattrs) in dsets.items():
         want = dattrs.get("sha256", "")
+        off = ds.id.get_offset() if ds.id.get_create_plist().get_layout() == h5py.h5d.CONTIGUOUS else None
         try:
-            arr = ds[()]
+            if off is not None and math.prod(shape) > 0:
+                # a view of the verified bytes (bounds checked in _check_dataset): no second copy
+                arr = np.frombuffer(raw, dtype=ds.dtype, count=math.prod(shape), offset=off).reshape(shape)
+            else:
+                arr = ds[()]          # compact (small, inside the object header) or empty
         except (OSError, ValueError) as e:
             raise ArtifactError(path, "readable", f"dataset {dpath} cannot be read: {e}") from None
         if dataset_digest(arr) != want:
             raise ArtifactError(path, "digest", f"dataset {dpath} does not match its SHA-256 (corrupted or tampered)")
+        if isinstance(arr, np.ndarray):
+            if not arr.flags.aligned:
+                arr = arr.copy()
+            arr.setflags(write=False)
         datasets[dpath] = arr
     items = {}
     for name, a in list(groups.items()) + [(k, v[2]) for k, v in dsets.items()]:
