@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 TABLES := build/unicycle.h5
 
-.PHONY: install demo test test-all bench accuracy clean fuzz
+.PHONY: install demo test test-all bench accuracy clean tamper fuzz
 
 install: $(STAMP)
 
@@ -33,6 +33,11 @@ test-all: $(STAMP)
 bench: $(TABLES)
 	$(BIN)/python benchmarks/bench_online.py --tables $(TABLES)
 	$(BIN)/python benchmarks/bench_offline.py --tables $(TABLES)
+
+# 1,000 random bit flips per mode (plain, re-sealed, re-sealed in HDF5 metadata), each load in
+# its own process under a timeout; outcome classes and peak memory before refusal.
+tamper: $(TABLES)
+	$(BIN)/python benchmarks/bench_tamper.py --tables $(TABLES) --flips 1000
 
 # >= 1e5 Controller.step calls over every input class (benchmarks/fuzz_runtime.py, seeded): exceptions,
 # OK decisions into an obstacle, statuses per class; exit 1 if any check fails. FUZZ_ARGS=--json etc.
