@@ -146,8 +146,13 @@ class Controller:
         clearest of them, ties broken by the clearance along the path (artifact order)."""
         tb = self.tables
         if escape_from is not None and state is not None:
-            along, end = path_clearance(tb.cloud_paths, state, escape_from)
-            i = int(np.lexsort((-along, -end))[0])
+            # end points first (cheap); the whole paths only of those tied for the clearest end
+            _, end = path_clearance(tb.cloud_paths[:, [0, -1]], state, escape_from)
+            tied = np.flatnonzero(end == end.max())
+            i = int(tied[0])
+            if len(tied) > 1:
+                along, _ = path_clearance(tb.cloud_paths[tied], state, escape_from)
+                i = int(tied[int(np.argmax(along))])
             pred = self._world(state, *tb.cloud_points[i].tolist())
             return Decision(tb.cloud_controls[i], tb.segment_s, pred, math.inf, i, status,
                             (time.perf_counter_ns() - t0) / 1e3, 0,
