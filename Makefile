@@ -33,6 +33,7 @@ test-all: $(STAMP)
 bench: $(TABLES)
 	$(BIN)/python benchmarks/bench_online.py --tables $(TABLES)
 	$(BIN)/python benchmarks/bench_offline.py --tables $(TABLES)
+	$(BIN)/python benchmarks/bench_campaign.py --tables $(TABLES)
 
 # 1,000 random bit flips per mode (plain, re-sealed, re-sealed in HDF5 metadata), each load in
 # its own process under a timeout; outcome classes and peak memory before refusal.

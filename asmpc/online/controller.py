@@ -120,6 +120,8 @@ class Controller:
             raise ValueError(f"replan_s = {self.replan_s} s: expected a multiple of the path sample time "
                              f"{self._sample_s:.6g} s, at most Δ = {tables.delta_s} s")
         self._replan_k = int(round(k))                # path sample at which a replanned decision ends
+        self._n_samples = samples - 1
+        self._replan_segs = min(tables.segments, int(math.ceil(self.replan_s / tables.segment_s - 1e-9)))
         self._grid_bounds = GridBounds(tables.grid)
         self._v_max = tables.v_max
         self._nan3 = np.full(3, np.nan)
@@ -296,6 +298,10 @@ class Controller:
         cb, sb = math.cos(s[2]), math.sin(s[2])
         tx = cb * (t[0] - s[0]) + sb * (t[1] - s[1])
         ty = -sb * (t[0] - s[0]) + cb * (t[1] - s[1])
+        if obs is None and not (self._entry.enabled() and self._entry.in_reach(tx, ty)):
+            fast = self._fast(t0, s, deadline)          # no obstacle, no entry: the common step
+            if fast is not None:
+                return fast
         margin = self.obstacle_margin_m
         blocked, relaxed, kept, cut = None, False, margin, []
         if obs is not None:
@@ -358,42 +364,61 @@ class Controller:
         return Decision(self._controls[best_i][:segs], self.tables.segment_s, pred, best_j, int(self._order[best_i]),
                         status, elapsed, evaluated, msg, duration_s=duration, margin_relaxed=relaxed)
 
+    def _fast(self, t0, s, deadline):
+        """The obstacle-free step far from the target: one pass over the cloud, nothing else.
+        None when the budget left does not cover the pass (the general path chunks it)."""
+        if time.perf_counter_ns() + 1.5 * self._full_ns > deadline:
+            return None
+        start = time.perf_counter_ns()
+        cv = self._full
+        cv.set_map(self._map)
+        j = cv.values(0)
+        i = int(j.argmin())
+        best_j = float(j[i])
+        end = time.perf_counter_ns()
+        self._full_ns = 0.9 * self._full_ns + 0.1 * (end - start)
+        if not math.isfinite(best_j):
+            return self._fallback(Status.UNREACHABLE, t0, s, "no cloud point has a finite value")
+        if best_j - self._cost[i] >= self._v_max:
+            return self._fallback(Status.UNREACHABLE, t0, s, "no cloud point can reach the target (V = v_max)")
+        k = self._replan_k
+        elapsed = (end - t0) / 1e3
+        ctl = self._controls[i] if k == self._n_samples else self._controls[i][:self._replan_segs]
+        pred = self._world(s, *self._paths[i, k].tolist())
+        if elapsed > self.budget_us:
+            return Decision(ctl, self.tables.segment_s, pred, best_j, int(self._order[i]), Status.BUDGET_EXCEEDED,
+                            elapsed, self._n, f"budget {self.budget_us:.0f} us: step took {elapsed:.0f} us",
+                            duration_s=k * self._sample_s)
+        return Decision(ctl, self.tables.segment_s, pred, best_j, int(self._order[i]), Status.OK, elapsed,
+                        self._n, "", duration_s=k * self._sample_s)
+
     def _detours(self, s, online, margin, tx, ty, deadline, cut):
-        """Detour costs (N,) around the on-line obstacles that cross the way to the target,
-        nearest first while the deadline allows; None when none crosses it."""
+        """Detour and barrier costs (N,) of the on-line obstacles that can matter (a disk of
+        radius r + margin + slack within the cloud's reach of the segment vehicle -> target),
+        nearest first, as many as the deadline allows, in one batch; None when none matters."""
         det = self._detour
         cb, sb = math.cos(s[2]), math.sin(s[2])
-        pen, done, todo = None, 0, 0
-        rows = online.tolist() if len(online) <= 64 else online[self._on_the_way(s, online, margin, tx, ty)].tolist()
-        for ox, oy, r in rows:
-            dx, dy = ox - s[0], oy - s[1]
-            bx, by = cb * dx + sb * dy, -sb * dx + cb * dy
-            R = r + margin + self.detour_slack_m
-            if not det.relevant(bx, by, R, tx, ty):
-                continue
-            todo += 1
-            if time.perf_counter_ns() + det.pass_ns + self._full_ns > deadline:
-                continue
-            if pen is None:
-                det.penalty.fill(0.0)
-                pen = det.penalty
-            det.add(bx, by, R, tx, ty)
-            done += 1
-        if done < todo:
-            cut.append(f"detours around {done} of {todo} obstacles on the way")
-        return pen
-
-    def _on_the_way(self, s, online, margin, tx, ty):
-        """Vectorised pre-filter for many obstacles: indices near the segment vehicle -> target,
-        nearest first."""
-        wx, wy = s[0] + math.cos(s[2]) * tx - math.sin(s[2]) * ty, s[1] + math.sin(s[2]) * tx + math.cos(s[2]) * ty
-        vx, vy = wx - s[0], wy - s[1]
-        L2 = vx * vx + vy * vy
-        ox, oy = online[:, 0] - s[0], online[:, 1] - s[1]
-        u = np.clip((ox * vx + oy * vy) / max(L2, 1e-300), 0.0, 1.0)
-        gap = np.hypot(ox - u * vx, oy - u * vy) - online[:, 2]
-        idx = np.flatnonzero(gap < margin + self.detour_slack_m + self._reach)
-        return idx[np.argsort(np.hypot(ox[idx], oy[idx]) - online[idx, 2], kind="stable")]
+        dx, dy = online[:, 0] - s[0], online[:, 1] - s[1]
+        bx, by = cb * dx + sb * dy, -sb * dx + cb * dy
+        R = online[:, 2] + (margin + self.detour_slack_m)
+        L2 = tx * tx + ty * ty
+        u = np.clip((bx * tx + by * ty) / max(L2, 1e-300), 0.0, 1.0)
+        gap = np.hypot(bx - u * tx, by - u * ty) - R
+        idx = np.flatnonzero(gap < det.reach)                 # NaN never passes
+        if idx.size == 0:
+            return None
+        if idx.size > 1:
+            idx = idx[np.argsort(np.hypot(bx[idx], by[idx]) - R[idx], kind="stable")]
+        left = deadline - time.perf_counter_ns() - 1.5 * self._full_ns
+        fit = int(max(0.0, left) // max(det.pass_ns, 1.0))
+        if fit < idx.size:
+            cut.append(f"detours around {fit} of {idx.size} obstacles on the way")
+            idx = idx[:fit]
+            if fit == 0:
+                return None
+        det.penalty.fill(0.0)
+        det.add_many(np.column_stack([bx[idx], by[idx]]), R[idx], tx, ty)
+        return det.penalty
 
     def _evaluate(self, deadline, blocked, penalty, cut):
         """cost + V (+ detour) at the cloud points, masked; one pass if the time left allows it,

@@ -9,10 +9,11 @@ its running cost up to k (V = 0 there), and the decision carries the controls up
 only (``Decision.duration_s``).
 
 Everything is in the vehicle's body frame at the step (cloud samples as stored): the target
-position is b = R(-θ)(p_t - p). A broad phase keeps the paths whose bounding box (fixed in
-the body frame, computed once) meets the square around the target disk; on those only,
-a sample p_k is inside when |p_k - b|² <= tol² and |wrap(θ - θ_t + θ_k)| <= tol_h. The
-check is skipped altogether when the target is out of every path's reach.
+position is b = R(-θ)(p_t - p). Every path sample is listed once, at setup, in a uniform grid
+of cells tol_p wide (the samples are fixed in the body frame); a step reads the few cells
+that meet the target disk (a few hundred of the 15,000 samples) and tests those exactly:
+|p_k - b|² <= tol² and |wrap(θ - θ_t + θ_k)| <= tol_h. The check is skipped altogether when
+the target is out of every path's reach.
 """
 
 from __future__ import annotations
@@ -72,9 +73,21 @@ class TargetEntry:
         self.tol_p, self.tol_h = float(tol_p), float(tol_h)
         self.reach = float(np.sqrt(q1.max())) if q1.size else 0.0
         self._d2, self._tmp = buf
-        # per-path bounding boxes (body frame): the broad phase of :meth:`entries`
-        self.xmin, self.xmax = px1.min(axis=0), px1.max(axis=0)
-        self.ymin, self.ymax = py1.min(axis=0), py1.max(axis=0)
+        # broad phase: a uniform grid of cell size tol_p over the body frame, every path sample
+        # (flat index k * N + i of the sample-major arrays) listed by cell (CSR layout)
+        self.N = px1.shape[1]
+        self._pxf, self._pyf = px1.ravel(), py1.ravel()
+        self._thf = np.remainder(th1.ravel(), TWO_PI)             # headings in [0, 2π)
+        self._first = np.empty(px1.shape[1], dtype=np.int64)
+        self._S1 = px1.shape[0]
+        h = max(self.tol_p, 1e-3)
+        self._h, self._lo = h, -self.reach - h
+        self._nx = int(math.ceil((2.0 * self.reach + 2.0 * h) / h)) + 1
+        ix = np.clip(np.floor((self._pxf - self._lo) / h).astype(np.int64), 0, self._nx - 1)
+        iy = np.clip(np.floor((self._pyf - self._lo) / h).astype(np.int64), 0, self._nx - 1)
+        key = ix * self._nx + iy
+        self._flat = np.argsort(key, kind="stable")
+        self._starts = np.searchsorted(key[self._flat], np.arange(self._nx * self._nx + 1))
 
     def enabled(self) -> bool:
         return self.tol_p > 0.0 and self.tol_h > 0.0
@@ -85,22 +98,33 @@ class TargetEntry:
     def entries(self, bx: float, by: float, phi: float):
         """Paths that enter the target, for the target at (bx, by) in the body frame and the
         heading offset ``phi`` = θ - θ_target. Returns (paths, samples k >= 1, cost up to k)
-        as arrays (possibly empty). Broad phase: paths whose bounding box meets the square
-        around the target disk; exact test sample by sample on those only."""
-        tol = self.tol_p
-        cand = np.flatnonzero((self.xmin <= bx + tol) & (self.xmax >= bx - tol) &
-                              (self.ymin <= by + tol) & (self.ymax >= by - tol))
+        as arrays (possibly empty). Broad phase: the samples listed in the grid cells that
+        meet the target disk; exact test on those only."""
         empty = np.empty(0, dtype=np.intp)
-        if cand.size == 0:
+        tol, h, lo, nx = self.tol_p, self._h, self._lo, self._nx
+        ix0, ix1 = int(math.floor((bx - tol - lo) / h)), int(math.floor((bx + tol - lo) / h))
+        iy0, iy1 = int(math.floor((by - tol - lo) / h)), int(math.floor((by + tol - lo) / h))
+        ix0, iy0, ix1, iy1 = max(ix0, 0), max(iy0, 0), min(ix1, nx - 1), min(iy1, nx - 1)
+        if ix0 > ix1 or iy0 > iy1:
             return empty, empty, np.empty(0)
-        dx = self.px1[:, cand] - bx
-        dy = self.py1[:, cand] - by
-        inside = dx * dx + dy * dy <= tol * tol                            # (S-1, k)
-        head = np.abs(np.remainder(self.th1[:, cand] + (phi + math.pi), TWO_PI) - math.pi)
-        ok = inside & (head <= self.tol_h)
-        hit = ok.any(axis=0)
-        if not hit.any():
+        st = self._starts
+        parts = [self._flat[st[ix * nx + iy0]:st[ix * nx + iy1 + 1]] for ix in range(ix0, ix1 + 1)]
+        f = parts[0] if len(parts) == 1 else np.concatenate(parts)
+        if f.size == 0:
             return empty, empty, np.empty(0)
-        paths = cand[hit]
-        first = ok[:, hit].argmax(axis=0)                  # first sample index in px1 (k - 1)
-        return paths, first + 1, self.cum1[first, paths]
+        dx = self._pxf[f] - bx
+        dy = self._pyf[f] - by
+        f = f[dx * dx + dy * dy <= tol * tol]
+        if f.size:
+            # |wrap(θ_k + phi)| <= tol_h with θ_k in [0, 2π): d = θ_k - a, a = (-phi) mod 2π
+            d = np.abs(self._thf[f] - (-phi) % TWO_PI)
+            f = f[(d <= self.tol_h) | (d >= TWO_PI - self.tol_h)]
+        if f.size == 0:
+            return empty, empty, np.empty(0)
+        k, i = np.divmod(f, self.N)                       # sample index in px1 (entry at k + 1), path
+        first = self._first
+        first.fill(self._S1)
+        np.minimum.at(first, i, k)                        # the first entry of every path
+        paths = np.flatnonzero(first < self._S1)
+        k = first[paths]
+        return paths, k + 1, self.cum1[k, paths]

@@ -158,37 +158,51 @@ class DetourCost:
         return math.hypot(bx - s * tx, by - s * ty) < R + self.reach
 
     def add(self, bx, by, R, tx, ty) -> None:
-        """Add the detour and barrier of disk (bx, by, R) to :attr:`penalty`. Cheap passes over
-        all points (no transcendental functions); square roots and angles on the subsets only."""
+        """Add the detour and barrier of one disk (bx, by, R) to :attr:`penalty`."""
+        self.add_many(np.array([[bx, by]]), np.array([R]), tx, ty)
+
+    def add_many(self, B: np.ndarray, R: np.ndarray, tx: float, ty: float) -> None:
+        """Add the detours and barriers of the disks with body-frame centres ``B`` (k, 2) and
+        radii ``R`` (k,) to :attr:`penalty`, as (k, N) arrays: the ~45 numpy calls are paid once
+        for all k disks (a call costs ~1 µs on 745 points, more than its arithmetic)."""
         now = time.perf_counter_ns()
-        ex, ey = self.ex, self.ey
-        ax, ay = ex - bx, ey - by
+        bx, by = B[:, :1], B[:, 1:2]
+        Rc = R.reshape(-1, 1)
+        R2 = Rc * Rc
+        ax = self.ex - bx                                  # (k, N): end point - centre
+        ay = self.ey - by
         da2 = ax * ax + ay * ay
-        R2 = R * R
-        inner = np.flatnonzero(da2 < R2)
-        if inner.size:
-            da = np.sqrt(da2[inner])
-            d = np.maximum(da, 1e-12)
-            inward = np.maximum(-(self.hx[inner] * ax[inner] + self.hy[inner] * ay[inner]) / d, 0.0)
-            self.penalty[inner] += self.cost_per_m * (R - da) * (1.0 + inward)
-        # the segment end -> target passes within R of the centre: closest point at s in [0, 1]
-        cx, cy = tx - bx, ty - by
-        dx, dy = cx - ax, cy - ay                   # target - end point
+        inner = da2 < R2
+        if inner.any():
+            da = np.sqrt(da2)
+            inward = np.maximum(-(self.hx * ax + self.hy * ay) / np.maximum(da, 1e-12), 0.0)
+            bar = np.where(inner, (Rc - da) * (1.0 + inward), 0.0)
+            self.penalty += self.cost_per_m * bar.sum(axis=0)
+        # the segment end point -> target passes within R of the centre (closest point at s in [0, 1])
+        cx, cy = tx - bx, ty - by                          # (k, 1): target - centre
+        dx, dy = cx - ax, cy - ay                          # target - end point
         L2 = dx * dx + dy * dy
-        s = -(ax * dx + ay * dy)
-        np.divide(s, np.maximum(L2, 1e-300), out=s)
-        np.clip(s, 0.0, 1.0, out=s)
-        qx, qy = ax + s * dx, ay + s * dy
-        idx = np.flatnonzero(qx * qx + qy * qy < R2)
-        if idx.size:
-            pa, pb = ax[idx], ay[idx]
-            dai = np.sqrt(np.maximum(da2[idx], R2))
-            db = max(math.hypot(cx, cy), R)
-            ang = np.arctan2(np.abs(pa * cy - pb * cx), pa * cx + pb * cy)
-            arc = np.maximum(ang - np.arccos(np.minimum(R / dai, 1.0)) - math.acos(min(R / db, 1.0)), 0.0)
-            length = np.sqrt(dai * dai - R2) + math.sqrt(db * db - R2) + R * arc
-            self.penalty[idx] += self.cost_per_m * np.maximum(length - np.sqrt(L2[idx]), 0.0)
-        self.pass_ns = 0.8 * self.pass_ns + 0.2 * (time.perf_counter_ns() - now)
+        sp = -(ax * dx + ay * dy)
+        np.divide(sp, np.maximum(L2, 1e-300), out=sp)
+        np.clip(sp, 0.0, 1.0, out=sp)
+        qx, qy = ax + sp * dx, ay + sp * dy
+        blocked = qx * qx + qy * qy < R2
+        if not blocked.any():
+            self.pass_ns = 0.8 * self.pass_ns + 0.2 * (time.perf_counter_ns() - now) / len(R)
+            return
+        # arc = ∠(a, b) - acos(R/|a|) - acos(R/|b|) with one atan2: the angle of
+        # (P + iQ)(R - i t_a)(R - i t_b), P = a·b, Q = |a × b|, t = tangent lengths
+        ta = np.sqrt(np.maximum(da2 - R2, 0.0))            # end point inside R: no tangent
+        tb = np.sqrt(np.maximum(cx * cx + cy * cy - R2, 0.0))   # (k, 1)
+        P = ax * cx + ay * cy
+        Q = np.abs(ax * cy - ay * cx)
+        U = R2 - ta * tb
+        W = Rc * (ta + tb)
+        arc = np.arctan2(Q * U - P * W, P * U + Q * W)
+        length = ta + tb + Rc * np.maximum(arc, 0.0)
+        extra = np.where(blocked, np.maximum(length - np.sqrt(L2), 0.0), 0.0)
+        self.penalty += self.cost_per_m * extra.sum(axis=0)
+        self.pass_ns = 0.8 * self.pass_ns + 0.2 * (time.perf_counter_ns() - now) / len(R)
 
 
 def cost_per_metre(grid, V: np.ndarray, v_max: float, tol_p: float) -> float:
