@@ -688,3 +688,22 @@ def test_keygen_command(tmp_path):
     assert b"PUBLIC KEY" in (tmp_path / "fleet.pub").read_bytes()
     again = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
     assert again.returncode == 2 and "not overwriting" in again.stderr
+
+
+def test_refusals_allocate_less_than_twice_the_file(structural, matrix):
+    """Python/numpy allocations (tracemalloc) before a refusal stay under 2x the file size,
+    for huge declared shapes and for a re-sealed file whose last dataset is corrupt."""
+    import tracemalloc
+    cases, _ = structural
+    _, sealed, _ = matrix
+    paths = [cases[n] for n in ("size-huge-declared", "size-huge-2d", "storage-declared-beyond-stored")]
+    paths += [sealed["data-bytes /value/V"], sealed["data-bytes /runtime/fallback_point"]]
+    for p in paths:
+        tracemalloc.start()
+        try:
+            with pytest.raises(ArtifactError):
+                load_tables(p)
+            peak = tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+        assert peak < 2 * p.stat().st_size, (p, peak, p.stat().st_size)
