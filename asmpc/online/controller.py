@@ -23,11 +23,12 @@ from asmpc.numerics.simplex import SimplexInterpolator
 from asmpc.online.cloud_values import CloudValues, HaloTable, se2_grid_bounds
 from asmpc.online.decision import Decision, Status
 from asmpc.online.frames import GridBounds, as_pose, relative_pose, wrap as _wrap
-from asmpc.online.inputs import local_obstacles, parse_obstacles, parse_pose, path_clearance
+from asmpc.online.inputs import local_obstacles, parse_obstacles_within, parse_pose, path_clearance
 from asmpc.online.tables import Tables
+from asmpc.online.clock import work_ns
 from asmpc.online.cloud_order import coarse_to_fine_order
 from asmpc.online.entry import TargetEntry, path_running_cost
-from asmpc.online.obstacles import DetourCost, PathMask, cost_per_metre
+from asmpc.online.obstacles import DetourCost, PathMask, cost_per_metre, running_estimate
 
 
 class Controller:
@@ -36,8 +37,9 @@ class Controller:
 
     ``budget_us`` / ``chunk_size`` / ``obstacle_margin_m`` / ``replan_s`` override the
     artifact's values. The whole step (validation, obstacle mask, detour costs, evaluation)
-    runs against one deadline, t0 + ``budget_us``: obstacles are masked nearest first and the
-    deadline is checked before each one; the cloud is evaluated in one pass when the time left
+    runs against one deadline, ``budget_us`` of this thread's CPU time (a preempted step keeps
+    its complete decision, see :mod:`asmpc.online.clock`): obstacles are masked nearest first
+    and the deadline is checked before each one; the cloud is evaluated in one pass when the time left
     allows it (the common case: no per-chunk overhead), else in chunks of ``chunk_size``
     points, each started only if its measured time still fits. Whatever was cut short gives
     BUDGET_EXCEEDED with the best decision so far; a step past its budget is never OK. The
@@ -253,6 +255,9 @@ class Controller:
                                 "internal error; the fallback could not be built either")
 
     def _step(self, t0, state, target, obstacles):
+        # the CPU clock is read only when something may be cut (obstacles, entries, a tight
+        # budget): the obstacle-free step far from the target never needs it
+        c0 = None if obstacles is None or (type(obstacles) in (list, tuple) and not obstacles) else work_ns()
         s, why = parse_pose(state)              # asmpc/online/inputs.py: never raises
         if why is not None:
             return self._fallback(Status.INVALID_STATE, t0, None,
@@ -261,7 +266,8 @@ class Controller:
         if why is not None:
             return self._fallback(Status.INVALID_TARGET, t0, s,
                                   f"target must be 3 real finite numbers (x, y, heading): {why}")
-        obs, why = parse_obstacles(obstacles)   # None or float64 (k, 3)
+        # None or float64 (k, 3); a long list is read in slices within half the budget
+        obs, why, read, total = parse_obstacles_within(obstacles, (c0 or 0) + 500.0 * self.budget_us)
         if why is not None:
             return self._fallback(Status.INVALID_OBSTACLES, t0, s,
                                   f"obstacles must be an iterable of (x, y, radius >= 0) triples of real "
@@ -276,7 +282,7 @@ class Controller:
                 return self._fallback(Status.INSIDE_OBSTACLE, t0, s,
                                       f"the vehicle is inside obstacle {i} ({r - d:.3g} m from its edge)",
                                       escape_from=near)
-        deadline = t0 + self.budget_us * 1e3
+        budget_ns = self.budget_us * 1e3
         online = obs                               # obstacles known on line (not compiled into V)
         if self.tables.compiled_obstacles:
             # compiled obstacles move with the target; paths through them are masked too
@@ -299,13 +305,19 @@ class Controller:
         tx = cb * (t[0] - s[0]) + sb * (t[1] - s[1])
         ty = -sb * (t[0] - s[0]) + cb * (t[1] - s[1])
         if obs is None and not (self._entry.enabled() and self._entry.in_reach(tx, ty)):
-            fast = self._fast(t0, s, deadline)          # no obstacle, no entry: the common step
+            fast = self._fast(t0, s, budget_ns)         # no obstacle, no entry: the common step
             if fast is not None:
                 return fast
+        if c0 is None:                                  # CPU clock at the step's start, estimated
+            c0 = work_ns() - (time.perf_counter_ns() - t0)
+        deadline = c0 + budget_ns                       # on this thread's CPU clock (asmpc/online/clock.py)
         margin = self.obstacle_margin_m
         blocked, relaxed, kept, cut = None, False, margin, []
+        if read < total:
+            cut.append(f"read {read} of {total} obstacles (pass a float64 (k, 3) array for large sets)")
         if obs is not None:
-            masked = self._mask(s, obs, margin, deadline)
+            # the nearest obstacle is always masked; the others while the evaluation still fits
+            masked = self._mask(s, obs, margin, deadline - 1.5 * self._full_ns)
             if masked is not None:
                 blocked, hit, clearance, done, in_reach = masked
                 if done < in_reach:
@@ -364,25 +376,25 @@ class Controller:
         return Decision(self._controls[best_i][:segs], self.tables.segment_s, pred, best_j, int(self._order[best_i]),
                         status, elapsed, evaluated, msg, duration_s=duration, margin_relaxed=relaxed)
 
-    def _fast(self, t0, s, deadline):
+    def _fast(self, t0, s, budget_ns):
         """The obstacle-free step far from the target: one pass over the cloud, nothing else.
-        None when the budget left does not cover the pass (the general path chunks it)."""
-        if time.perf_counter_ns() + 1.5 * self._full_ns > deadline:
-            return None
+        None when the budget does not cover 1.5 passes (the general path chunks it)."""
         start = time.perf_counter_ns()
+        if (start - t0) + 1.5 * self._full_ns > budget_ns:
+            return None
         cv = self._full
         cv.set_map(self._map)
         j = cv.values(0)
         i = int(j.argmin())
         best_j = float(j[i])
         end = time.perf_counter_ns()
-        self._full_ns = 0.9 * self._full_ns + 0.1 * (end - start)
+        self._full_ns = running_estimate(self._full_ns, end - start, 0.1)      # capped: a stall counts 2x only
         if not math.isfinite(best_j):
             return self._fallback(Status.UNREACHABLE, t0, s, "no cloud point has a finite value")
         if best_j - self._cost[i] >= self._v_max:
             return self._fallback(Status.UNREACHABLE, t0, s, "no cloud point can reach the target (V = v_max)")
         k = self._replan_k
-        elapsed = (end - t0) / 1e3
+        elapsed = (time.perf_counter_ns() - t0) / 1e3
         ctl = self._controls[i] if k == self._n_samples else self._controls[i][:self._replan_segs]
         pred = self._world(s, *self._paths[i, k].tolist())
         if elapsed > self.budget_us:
@@ -409,7 +421,7 @@ class Controller:
             return None
         if idx.size > 1:
             idx = idx[np.argsort(np.hypot(bx[idx], by[idx]) - R[idx], kind="stable")]
-        left = deadline - time.perf_counter_ns() - 1.5 * self._full_ns
+        left = deadline - work_ns() - 1.5 * self._full_ns
         fit = int(max(0.0, left) // max(det.pass_ns, 1.0))
         if fit < idx.size:
             cut.append(f"detours around {fit} of {idx.size} obstacles on the way")
@@ -423,7 +435,7 @@ class Controller:
     def _evaluate(self, deadline, blocked, penalty, cut):
         """cost + V (+ detour) at the cloud points, masked; one pass if the time left allows it,
         else chunk by chunk while each chunk's measured time fits. Returns (J, index, points)."""
-        now = time.perf_counter_ns()
+        now = work_ns()
         if now + 1.5 * self._full_ns <= deadline:
             parts = [(self._full, 0, (0, self._n))]
         else:
@@ -431,7 +443,7 @@ class Controller:
         best_j, best_i, evaluated = math.inf, -1, 0
         values = None
         for cv, chunk, (lo, hi) in parts:
-            start = time.perf_counter_ns()
+            start = work_ns()
             if evaluated and start + self._chunk_ns > deadline:
                 cut.append(f"{evaluated} of {self._n} points evaluated")
                 break
@@ -447,9 +459,9 @@ class Controller:
             if j[k] < best_j:
                 best_j, best_i = float(j[k]), lo + k
             evaluated = hi
-            took = time.perf_counter_ns() - start
+            took = work_ns() - start
             if cv is self._full:
-                self._full_ns = 0.9 * self._full_ns + 0.1 * took
+                self._full_ns = running_estimate(self._full_ns, took, 0.1)
             else:
-                self._chunk_ns = 0.9 * self._chunk_ns + 0.1 * took
+                self._chunk_ns = running_estimate(self._chunk_ns, took, 0.1)
         return best_j, best_i, evaluated

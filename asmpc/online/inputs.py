@@ -292,3 +292,42 @@ def path_clearance(paths, s, obs):
         np.minimum(along, clr.min(axis=1), out=along)
         np.minimum(end, clr[:, -1], out=end)
     return along, end
+
+
+_SLICE = 512                 # obstacles read between two deadline checks (list / tuple input)
+
+
+def parse_obstacles_within(obstacles, deadline_ns: float):
+    """:func:`parse_obstacles` for the step's budget: a list or tuple of more than ``_SLICE``
+    obstacles is read in slices, and reading stops once ``deadline_ns`` (the step's CPU clock) has
+    passed. Returns ``(array_or_None, reason_or_None, read, total)``: ``read < total`` means
+    the rest was not read (the step then reports BUDGET_EXCEEDED; pass a float64 (k, 3) array
+    to have every obstacle checked in microseconds). Never raises."""
+    try:
+        t = type(obstacles)
+        if not (t is list or t is tuple) or len(obstacles) <= _SLICE:
+            arr, why = parse_obstacles(obstacles)
+            n = 0 if arr is None else len(arr)
+            return arr, why, n, n
+        total = len(obstacles)
+        if total > MAX_OBSTACLES:
+            return None, f"{total} obstacles (at most {MAX_OBSTACLES})", 0, total
+        parts, read = [], 0
+        from asmpc.online.clock import work_ns as clock
+        while read < total:
+            arr, why = parse_obstacles(obstacles[read:read + _SLICE])
+            if why is not None:
+                first = why.split(":", 1)
+                if first[0].startswith("obstacle ") and first[0][9:].isdigit():
+                    why = f"obstacle {int(first[0][9:]) + read}:{first[1]}"     # index in the whole input
+                return None, why, read, total
+            if arr is not None:
+                parts.append(arr)
+            read = min(total, read + _SLICE)
+            if read < total and clock() > deadline_ns:
+                break
+        if not parts:
+            return None, None, read, total
+        return (parts[0] if len(parts) == 1 else np.concatenate(parts)), None, read, total
+    except Exception as exc:
+        return None, f"unreadable ({_kind(exc)}: {_short(exc)})", 0, 0

@@ -26,14 +26,22 @@ Two jobs, both in the vehicle's body frame at the step (the obstacles are moved,
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
+
+from asmpc.online.clock import work_ns
 
 #: radii beyond this are replaced by a circle of this radius tangent at the same nearest point
 #: (the sagitta over a cloud's reach of a few metres is below a micrometre), so that no
 #: squared distance can overflow
 BIG_RADIUS_M = 1.0e6
+
+
+def running_estimate(est: float, measured: float, weight: float = 0.2) -> float:
+    """Update a running time estimate [ns]. A measurement above 2× the estimate (the process
+    was preempted, a page fault) counts as 2× only, so one stall does not make the next steps
+    believe they have no time left; the estimate still follows a lasting slow-down."""
+    return (1.0 - weight) * est + weight * min(measured, 2.0 * est)
 
 
 class PathMask:
@@ -75,8 +83,9 @@ class PathMask:
         return cb * dx + sb * dy, -sb * dx + cb * dy, r, dist
 
     def mask(self, near, margin: float, deadline_ns: float):
-        """Masks for the obstacles ``near`` (from :meth:`in_reach`), processed in order until
-        ``deadline_ns`` (perf_counter_ns) would pass. Returns (blocked, hit, clearance, done):
+        """Masks for the obstacles ``near`` (from :meth:`in_reach`), processed in order, as many
+        as fit before ``deadline_ns`` (:func:`~asmpc.online.clock.work_ns`) by the running
+        per-pass estimate. Returns (blocked, hit, clearance, done):
         ``blocked`` marks paths within radius + margin (or, for a vehicle already inside the
         margin, closer than it is now), ``hit`` paths that enter an obstacle, ``clearance()``
         every path's smallest and end clearance [m] (computed only when needed), ``done`` the
@@ -85,10 +94,12 @@ class PathMask:
         blocked = hit = None
         found = []
         d2, tmp = self._d2, self._tmp
-        for bx, by, r, dist in near:
-            now = time.perf_counter_ns()
-            if found and now + self.pass_ns > deadline_ns:
-                break
+        start = work_ns()
+        # how many passes fit, from the running estimate (the nearest one always runs): one
+        # clock read before and one after, not two per obstacle
+        left = (deadline_ns - start) / max(self.pass_ns, 1.0)
+        fit = len(near) if left >= len(near) else max(1, int(left))
+        for bx, by, r, dist in near[:fit]:
             np.multiply(self.px1, -2.0 * bx, out=d2)
             np.add(d2, self.q1, out=d2)
             np.multiply(self.py1, -2.0 * by, out=tmp)
@@ -105,7 +116,7 @@ class PathMask:
                 blocked |= inside
                 hit |= inside
             found.append((low, bx, by, r, dist))
-            self.pass_ns = 0.8 * self.pass_ns + 0.2 * (time.perf_counter_ns() - now)
+        self.pass_ns = running_estimate(self.pass_ns, (work_ns() - start) / len(found))
 
         self._found = found
 
@@ -165,7 +176,7 @@ class DetourCost:
         """Add the detours and barriers of the disks with body-frame centres ``B`` (k, 2) and
         radii ``R`` (k,) to :attr:`penalty`, as (k, N) arrays: the ~45 numpy calls are paid once
         for all k disks (a call costs ~1 µs on 745 points, more than its arithmetic)."""
-        now = time.perf_counter_ns()
+        now = work_ns()
         bx, by = B[:, :1], B[:, 1:2]
         Rc = R.reshape(-1, 1)
         R2 = Rc * Rc
@@ -188,7 +199,7 @@ class DetourCost:
         qx, qy = ax + sp * dx, ay + sp * dy
         blocked = qx * qx + qy * qy < R2
         if not blocked.any():
-            self.pass_ns = 0.8 * self.pass_ns + 0.2 * (time.perf_counter_ns() - now) / len(R)
+            self.pass_ns = running_estimate(self.pass_ns, (work_ns() - now) / len(R))
             return
         # arc = ∠(a, b) - acos(R/|a|) - acos(R/|b|) with one atan2: the angle of
         # (P + iQ)(R - i t_a)(R - i t_b), P = a·b, Q = |a × b|, t = tangent lengths
@@ -202,7 +213,7 @@ class DetourCost:
         length = ta + tb + Rc * np.maximum(arc, 0.0)
         extra = np.where(blocked, np.maximum(length - np.sqrt(L2), 0.0), 0.0)
         self.penalty += self.cost_per_m * extra.sum(axis=0)
-        self.pass_ns = 0.8 * self.pass_ns + 0.2 * (time.perf_counter_ns() - now) / len(R)
+        self.pass_ns = running_estimate(self.pass_ns, (work_ns() - now) / len(R))
 
 
 def cost_per_metre(grid, V: np.ndarray, v_max: float, tol_p: float) -> float:
