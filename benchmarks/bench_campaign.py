@@ -112,13 +112,15 @@ def main(argv=None):
             r["seed"] = a.seed
         out[label] = {"all": s, "obstacle_free": free, "obstacles": obst}
         records = rec
-    t0 = time.perf_counter()
-    crec = run_campaign(CONFIG, a.tables, CORRIDOR, a.seed, a.corridor_runs, a.workers, progress=True)
-    cs = summarize(crec, seed=a.seed)
-    _table(f"noisy corridor: {a.corridor_runs} runs ({time.perf_counter() - t0:.0f} s)", cs)
-    print("  targets: 0 collisions {}, >= 95% reached {}".format(
-        "met" if cs["collisions"] == 0 else "MISSED", "met" if cs["reached"] / cs["runs"] >= 0.95 else "MISSED"))
-    out["corridor"] = cs
+    for label, kw in (("noisy corridor, artifact budget", {}), ("noisy corridor, budget lifted", {"budget_us": 1e7})):
+        t0 = time.perf_counter()
+        crec = run_campaign(CONFIG, a.tables, CORRIDOR, a.seed, a.corridor_runs, a.workers, progress=True,
+                            controller_kwargs=kw)
+        cs = summarize(crec, seed=a.seed)
+        _table(f"{label}: {a.corridor_runs} runs ({time.perf_counter() - t0:.0f} s)", cs)
+        print("  targets: 0 collisions {}, >= 95% reached {}".format(
+            "met" if cs["collisions"] == 0 else "MISSED", "met" if cs["reached"] / cs["runs"] >= 0.95 else "MISSED"))
+        out[label] = cs
     if a.compiled:
         import tempfile
         print(f"\nobstacle runs re-flown on tables with the obstacles compiled into V ({a.compiled} runs):")
