@@ -166,6 +166,25 @@ def gen_extreme_poses(rng):
     return Case(s, t, (), (), None, pose)
 
 
+def gen_many_obstacles(rng):
+    """600-3,000 obstacles (a list, a generator or an array), a third of the time one of them
+    containing the vehicle, anywhere in the sequence."""
+    t = _target(rng)
+    s = _near_state(rng, t)
+    k = int(rng.integers(600, 3001))
+    xy = np.array(s[:2]) + rng.uniform(-60, 60, (k, 2))
+    r = rng.uniform(0, 0.5, k)
+    far = np.hypot(xy[:, 0] - s[0], xy[:, 1] - s[1]) > r + 1e-6
+    rows = [tuple(v) for v in np.column_stack([xy, r])[far].tolist()]
+    expect = None
+    if rng.random() < 1 / 3:
+        rows.insert(int(rng.integers(len(rows) + 1)), (s[0] + 0.1, s[1], 0.5))
+        expect = Status.INSIDE_OBSTACLE
+    form = rng.integers(3)
+    value = rows if form == 0 else (r for r in rows) if form == 1 else np.array(rows)
+    return Case(s, t, value, rows, expect, s)
+
+
 BAD_POSES = [
     "abc", "", b"xyz", None, True, 1.0, 3, 1j, {}, object(), (True, 0.0, 0.0), (0.0, False, 0.0),
     (np.bool_(True), 0, 0), ("1", "2", "3"), (1 + 2j, 0.0, 0.0), (0.0, 0.0, np.complex128(1j)),
@@ -230,6 +249,7 @@ CLASSES = {
     "bad_state": (gen_bad_state, 0.12),
     "bad_target": (gen_bad_target, 0.08),
     "bad_obstacles": (gen_bad_obstacles, 0.15),
+    "many_obstacles": (gen_many_obstacles, 0.02),
 }
 
 
