@@ -252,6 +252,13 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
         sc = _campaign_or_replay(cfg, ctl, tables, config, scenario, tables_path, as_json, plot, log_path,
                                  show_table, budget_us, max_wall_s, monte_carlo, seed, workers, executor,
                                  run_index, quiet)
+    tt = tables.target or {}
+    if tt.get("kind") == "pose" and (sc.position_tolerance_m < tt.get("position_tolerance_m", 0) or
+                                     sc.heading_tolerance_rad < tt.get("heading_tolerance_rad", 0)):
+        click.echo(f"warning: {scenario}: the mission's tolerances ({sc.position_tolerance_m} m, "
+                   f"{sc.heading_tolerance_rad} rad) are tighter than the target set the tables were built for "
+                   f"({tt.get('position_tolerance_m')} m, {tt.get('heading_tolerance_rad')} rad): the controller "
+                   "stops steering once inside the latter", err=True)
     problems = mission_problems(sc, ctl.obstacle_margin_m, sc.position_tolerance_m)
     if problems:
         _fail(f"{scenario}: {problems[0]} (obstacles are world-frame circles; start outside every obstacle "

@@ -304,7 +304,11 @@ class Controller:
         cb, sb = math.cos(s[2]), math.sin(s[2])
         tx = cb * (t[0] - s[0]) + sb * (t[1] - s[1])
         ty = -sb * (t[0] - s[0]) + cb * (t[1] - s[1])
-        if obs is None and not (self._entry.enabled() and self._entry.in_reach(tx, ty)):
+        # finishing inside the horizon is scored only from outside the target set: inside it
+        # (V = 0) every path would "enter" at its first sample and the vehicle would creep
+        near_target = (self._entry.enabled() and self._entry.in_reach(tx, ty) and
+                       not (math.hypot(ex, ey) <= self._entry.tol_p and abs(eth) <= self._entry.tol_h))
+        if obs is None and not near_target:
             fast = self._fast(t0, s, budget_ns)         # no obstacle, no entry: the common step
             if fast is not None:
                 return fast
@@ -343,7 +347,7 @@ class Controller:
             penalty = self._detours(s, online, margin, tx, ty, deadline, cut)
         # finishing inside the horizon: paths that enter the target set part-way
         entries = None
-        if self._entry.enabled() and self._entry.in_reach(tx, ty):
+        if near_target:
             entries = self._entry.entries(tx, ty, _wrap(phi))
             if not len(entries[0]):
                 entries = None
