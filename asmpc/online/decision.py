@@ -26,12 +26,18 @@ class Status(str, enum.Enum):
 
 @dataclass(frozen=True)
 class Decision:
-    """The control to apply over the next Δ and what it is expected to achieve.
+    """The control to apply until the next step and what it is expected to achieve.
 
-    ``controls`` (K, m) is applied piecewise constant, ``segment_s`` seconds each.
-    ``predicted_state`` is the world-frame state at t0 + Δ (NaN if unknown).
-    ``value`` = running cost of the chosen path + V at its end point (cost units; inf for a
-    fallback). ``index`` is the cloud point chosen (-1 for a fallback).
+    ``controls`` (K', m), K' <= K, is applied piecewise constant, ``segment_s`` seconds each,
+    for ``hold_s`` seconds in all (Δ, or less: the chosen path enters the target set
+    part-way, or the controller replans every ``runtime.replan_s``; the last segment is then
+    cut). ``predicted_state`` is the world-frame state at t0 + ``hold_s`` (NaN if unknown).
+    ``value`` = J of the chosen path: its running cost + V at its end point (+ the detour and
+    barrier costs of on-line obstacles), or its running cost up to entry into the target set
+    (cost units; inf for a fallback). ``index`` is the cloud point chosen, in the artifact's
+    order (-1 for a fallback). ``margin_relaxed``: no path kept the full obstacle margin;
+    status MARGIN_RELAXED (or BUDGET_EXCEEDED, which takes precedence) and the message say
+    how much was kept.
 
     Fallback (documented behaviour): the artifact's fallback sequence (config
     ``runtime.fallback_control`` held for Δ; the unicycle default is straight ahead at the
