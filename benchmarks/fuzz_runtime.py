@@ -293,6 +293,7 @@ def run(tables_path: str, calls: int, seed: int, budget_us: float | None = None)
     exceptions: Counter = Counter()
     examples: dict[str, list] = defaultdict(list)
     ok_inside = budget_inside = wrong_status = missed_inside = 0
+    by_class: dict[str, Counter] = defaultdict(Counter)     # failures and budget entries per class
     step_us = []
     t_start = time.perf_counter()
     for k in picks:
@@ -313,6 +314,7 @@ def run(tables_path: str, calls: int, seed: int, budget_us: float | None = None)
             wrong_status += 1
         if case.expect in (Status.INVALID_STATE, Status.INVALID_TARGET, Status.INVALID_OBSTACLES) and st is not case.expect:
             wrong_status += 1
+            by_class[name]["invalid_input_wrong_status"] += 1
             if len(examples["wrong_status"]) < 5:
                 examples["wrong_status"].append(f"{name}: {st.value}: {d.message}"[:200])
         if case.rows and case.pose is not None:
@@ -320,16 +322,19 @@ def run(tables_path: str, calls: int, seed: int, budget_us: float | None = None)
             inside = exactly_inside(case.pose, case.rows)
             if not ambiguous and inside != (st is Status.INSIDE_OBSTACLE):
                 missed_inside += 1
+                by_class[name]["inside_obstacle_mismatch"] += 1
                 if len(examples["inside"]) < 5:
                     examples["inside"].append(f"{name}: inside={inside}: {st.value}: {d.message}"[:200])
             if st in CHOSEN or st is Status.BUDGET_EXCEEDED:
                 if enters(paths, case.pose, d.index, case.rows):
                     if st in CHOSEN:
                         ok_inside += 1
+                        by_class[name]["ok_path_enters_obstacle"] += 1
                         if len(examples["ok_inside"]) < 5:
                             examples["ok_inside"].append(f"{name}: {case.pose} {case.rows}"[:300])
                     else:
                         budget_inside += 1
+                        by_class[name]["budget_exceeded_path_enters_obstacle"] += 1
     wall = time.perf_counter() - t_start
     all_status = sorted({s for c in statuses.values() for s in c})
     step_us = np.array(step_us)
@@ -338,6 +343,7 @@ def run(tables_path: str, calls: int, seed: int, budget_us: float | None = None)
         "exceptions": sum(exceptions.values()), "exceptions_by_class": dict(exceptions),
         "ok_path_enters_obstacle": ok_inside, "budget_exceeded_path_enters_obstacle": budget_inside,
         "invalid_input_wrong_status": wrong_status, "inside_obstacle_mismatch": missed_inside,
+        "counts_by_class": {n: dict(c) for n, c in by_class.items()},
         "statuses": {n: dict(statuses[n]) for n in names}, "status_columns": all_status,
         "step_us": {"median": float(np.median(step_us)) if len(step_us) else None,
                     "p99": float(np.percentile(step_us, 99)) if len(step_us) else None,
@@ -379,6 +385,8 @@ def main(argv=None) -> int:
         print(f"budget_exceeded decisions entering one:    {res['budget_exceeded_path_enters_obstacle']}")
         print(f"invalid input without its INVALID_* status: {res['invalid_input_wrong_status']}  (must be 0)")
         print(f"inside an obstacle <> INSIDE_OBSTACLE:     {res['inside_obstacle_mismatch']}  (must be 0)")
+        for name, c in res["counts_by_class"].items():
+            print(f"  {name}: " + ", ".join(f"{k} {v}" for k, v in c.items()))
         for k, v in res["examples"].items():
             for e in v:
                 print(f"  {k}: {e}")
