@@ -199,7 +199,8 @@ def _step_table(result, tables) -> str:
 def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table, budget_us, trusted_keys,
              allow_config_mismatch, max_wall_s, monte_carlo, seed, workers, executor, run_index, quiet):
     """Fly a mission in closed loop: the true plant of CONFIG, controlled by the AS-MPC runtime
-    on compiled tables. Exit code 0 if the target was reached, 1 if not, 2 on bad input."""
+    on compiled tables. Exit code 0 if the target was reached without a collision (a campaign: every run),
+    1 if not, 2 on bad input, 130 when a campaign is interrupted."""
     from asmpc.online import Controller, load_tables
     from asmpc.report.summary import to_json
     from asmpc.sim import run_mission
@@ -248,6 +249,11 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
         click.echo(f"warning: {msg} (flying anyway: --allow-config-mismatch)", err=True)
     ctl = Controller(tables, budget_us=budget_us)
     campaign_mode = monte_carlo is not None or run_index is not None or _has_campaign(scenario)
+    if not campaign_mode:
+        for flag, given in (("--seed", seed), ("--workers", workers), ("--executor", executor)):
+            if given is not None:
+                _fail(f"{flag} applies to campaigns: {scenario} has no [campaign] table (add --monte-carlo N "
+                      "to repeat the mission with N noise seeds)")
     if campaign_mode:
         sc = _campaign_or_replay(cfg, ctl, tables, config, scenario, tables_path, as_json, plot, log_path,
                                  show_table, budget_us, max_wall_s, monte_carlo, seed, workers, executor,
@@ -314,8 +320,9 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
     else:
         if show_table:
             click.echo(_step_table(res, tables))
-        click.echo(f"mission {sc.name!r}: {'REACHED' if res.reached else 'NOT reached'} after {res.steps} steps, "
-                   f"{res.sim_time_s:.2f} s")
+        verdict = ("REACHED" if not res.collisions else f"REACHED after {res.collisions} collision(s): FAILED") \
+            if res.reached else "NOT reached"
+        click.echo(f"mission {sc.name!r}: {verdict} after {res.steps} steps, {res.sim_time_s:.2f} s")
         click.echo(f"  final error {res.final_position_error_m:.3f} m, {res.final_heading_error_rad:.3f} rad; "
                    f"collisions {res.collisions}" +
                    (f"; min clearance {res.min_clearance_m:.3f} m, margin relaxed on {res.margin_relaxed_steps} "
@@ -323,12 +330,12 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
         click.echo(f"  realized cost {res.realized_cost:.3f} vs predicted V(x0) {res.predicted_cost:.3f} "
                    f"(ratio {_fmt(out['cost_ratio'], '.3f')})")
         click.echo(f"  step µs p50 {_fmt(out['step_us']['p50'], '.0f')}, p99 {_fmt(out['step_us']['p99'], '.0f')}, "
-                   f"max {_fmt(out['step_us']['max'], '.0f')} (budget {res.budget_us:.0f}, overruns {res.overruns}); "
+                   f"max {_fmt(out['step_us']['max'], '.0f')} (budget {res.budget_us:g}, overruns {res.overruns}); "
                    f"statuses {res.statuses}")
         click.echo(f"  tables {tables_path} ({tables.sha256[:12]}…)")
     if out["stop_reason"]:
         click.echo(f"stopped: {out['stop_reason']} (--max-wall-s)", err=True)
-    sys.exit(0 if res.reached else 1)
+    sys.exit(0 if res.reached and not res.collisions else 1)     # as a campaign counts a run
 
 
 def _has_campaign(scenario) -> bool:
@@ -355,10 +362,23 @@ def _campaign_or_replay(cfg, ctl, tables, config, scenario, tables_path, as_json
         _fail(f"--seed {seed}: expected an integer >= 0")
     runs = camp.runs if monte_carlo is None else monte_carlo
     seed = camp.seed if seed is None else seed
+    from asmpc.campaign.generate import CampaignError, campaign_problems
+    problems = campaign_problems(camp, tables.grid, ctl.obstacle_margin_m)
+    if problems:
+        key, why = problems[0]
+        _fail(f"{scenario}: {key}: {why}")
     if run_index is not None:
         if not 0 <= run_index:
             _fail(f"--run-index {run_index}: expected a run index >= 0")
-        sc, _kind = make_run(camp, seed, run_index, ctl.obstacle_margin_m)
+        if monte_carlo is not None and run_index >= monte_carlo:
+            _fail(f"--run-index {run_index}: not a run of a {monte_carlo}-run campaign (0..{monte_carlo - 1})")
+        for flag, given in (("--workers", workers), ("--executor", executor)):
+            if given is not None:
+                _fail(f"{flag}: --run-index flies one run here, in this process")
+        try:
+            sc, _kind = make_run(camp, seed, run_index, ctl.obstacle_margin_m)
+        except CampaignError as e:
+            _fail(str(e))
         return sc
     for flag, given in (("--plot", plot), ("--log", log_path), ("--table", show_table)):
         if given:
@@ -366,8 +386,9 @@ def _campaign_or_replay(cfg, ctl, tables, config, scenario, tables_path, as_json
     if workers is not None and not 1 <= workers <= 1024:
         _fail(f"--workers {workers}: expected 1..1024 processes")
     if executor is not None:
-        if not executor.startswith("dask://") or not executor[len("dask://"):].strip():
-            _fail(f"--executor {executor!r}: expected dask://HOST:PORT")
+        host, _, port = executor[len("dask://"):].rpartition(":") if executor.startswith("dask://") else ("", "", "")
+        if not host or not port.isdigit() or not 1 <= int(port) <= 65535:
+            _fail(f"--executor {executor!r}: expected dask://HOST:PORT with PORT in 1..65535")
         try:
             import dask.distributed  # noqa: F401
         except ImportError:
@@ -380,11 +401,17 @@ def _campaign_or_replay(cfg, ctl, tables, config, scenario, tables_path, as_json
             _fail(f"{scenario}: [mission] (used by campaign kind {kinds_with_base_start[0]!r}): {probs[0]}")
     kw = {} if budget_us is None else {"budget_us": budget_us}
     t0 = __import__("time").monotonic()
+    from asmpc.campaign.runner import RunError
     try:
         records = run_campaign(config, tables_path, scenario, seed, runs, workers, executor,
                                progress=not quiet, controller_kwargs=kw, max_wall_s=max_wall_s)
+    except RunError as e:
+        _fail(f"{scenario}: {e}")
     except OSError as e:
         _fail(f"--executor {executor}: cannot reach the scheduler ({e})")
+    except KeyboardInterrupt:
+        click.echo("interrupted: no statistics (the campaign did not finish)", err=True)
+        sys.exit(130)
     stats = summarize(records, ctl.budget_us, seed)
     stats = {"campaign": camp.name, "scenario": str(scenario), "tables": {"path": str(tables_path), "sha256": tables.sha256},
              "wall_s": __import__("time").monotonic() - t0, **stats}
@@ -399,8 +426,10 @@ def _campaign_text(s) -> str:
     f = lambda v, spec=".3f": "-" if v is None else format(v, spec)   # noqa: E731
     rows = [("all", s)] + list(s.get("by_kind", {}).items())
     lines = [f"campaign {s['campaign']!r}, seed {s['seed']}: {s['runs']} runs in {s['wall_s']:.0f} s; "
-             f"success {100 * s['success_rate']:.1f}%, collisions {s['collisions']}, "
-             f"margin relaxed on {s['margin_relaxed_steps']} step(s)",
+             f"success {100 * s['success_rate']:.1f}%, {s['runs_with_collision']} run(s) with a collision "
+             f"({s['collisions']} in all), margin relaxed on {s['margin_relaxed_steps']} step(s)" +
+             (f", {s['obstacles_not_placed']} random obstacle(s) could not be placed" if s["obstacles_not_placed"] else "") +
+             (f"; stopped by --max-wall-s: runs {s['stopped_by_wall_clock'][:10]}" if s["stopped_by_wall_clock"] else ""),
              f"{'kind':<20} {'runs':>5} {'reached':>7} {'coll':>4} {'clear min':>9} {'T/Dubins p50':>12} "
              f"{'p90':>6} {'max':>6} {'cost/V p50':>10} {'p90':>6} {'max':>6}"]
     for name, b in rows:
@@ -410,7 +439,7 @@ def _campaign_text(s) -> str:
                      f"{f(tr['max']):>6} {f(cr['p50']):>10} {f(cr['p90']):>6} {f(cr['max']):>6}")
     us = s["step_us"]
     lines.append(f"step µs p50 {f(us['p50'], '.0f')}, p99 {f(us['p99'], '.0f')}, p99.9 {f(us['p999'], '.0f')} "
-                 f"(budget {s['budget_us']:.0f}, overruns {s['overruns']}); statuses {s['statuses']}")
+                 f"(budget {s['budget_us']:g}, overruns {s['overruns']}); statuses {s['statuses']}")
     if s["failed"]:
         shown = ", ".join(map(str, s["failed"][:20])) + (" …" if len(s["failed"]) > 20 else "")
         lines.append(f"failed runs (replay one with --run-index I): {shown}")

@@ -26,8 +26,10 @@ def _uniform(rng, lo_hi):
 def _obstacles(rng, spec: ObstacleSpec, start_rel, margin: float, tol_p: float, fixed_rel):
     """Random circles in the target frame that keep start and target clear (by the margin plus
     ``clear_m``) and keep ``min_gap_m`` between each other; a circle that cannot be placed in
-    200 tries is left out."""
+    200 tries is left out. Returns (circles, how many were drawn for)."""
     count = int(rng.integers(spec.count[0], spec.count[1] + 1))
+    if count == 0:
+        return [], 0
     sx, sy = start_rel[0], start_rel[1]
     L = math.hypot(sx, sy)
     nx, ny = (-sy / L, sx / L) if L > 0 else (0.0, 1.0)
@@ -51,37 +53,60 @@ def _obstacles(rng, spec: ObstacleSpec, start_rel, margin: float, tol_p: float, 
                 continue
             out.append((cx, cy, r))
             break
-    return out
+    return out, count
 
 
-def make_run(campaign: Campaign, seed: int, index: int, margin: float):
+class CampaignError(ValueError):
+    """A run of a campaign cannot be generated as specified (``key`` names the campaign key)."""
+
+    def __init__(self, source: str, key: str, message: str):
+        self.source, self.key = source, key
+        super().__init__(f"{source}: {key}: {message}")
+
+
+def _clear(p, obstacles, margin):
+    return all(math.hypot(p[0] - ox, p[1] - oy) >= r + margin for ox, oy, r in obstacles)
+
+
+def make_run(campaign: Campaign, seed: int, index: int, margin: float, info: dict | None = None):
     """The mission (a :class:`asmpc.config.ScenarioConfig`) of run ``index`` with ``seed``, and
-    the name of its kind. ``margin``: the controller's obstacle margin [m] (random obstacles
-    keep start and target clear of it)."""
+    the name of its kind. ``margin``: the controller's obstacle margin [m]: drawn starts are
+    redrawn until they are this far from every fixed obstacle (and ``min_distance_m`` from the
+    target), random obstacles keep start and target clear of it. Raises
+    :class:`CampaignError` when 1000 draws find no such start. ``info``, if given, receives
+    ``obstacles_requested`` / ``obstacles_placed`` (random ones that could not be placed are
+    left out)."""
     base = campaign.base
-    kind = campaign.kinds[campaign.cycle[index % len(campaign.cycle)]]
+    ki = campaign.cycle[index % len(campaign.cycle)]
+    kind = campaign.kinds[ki]
     rng = np.random.default_rng([int(seed), int(index)])
     T = tuple(kind.target) if kind.target is not None else tuple(base.target)
-    if kind.start_ranges is not None:
+    c, s = math.cos(T[2]), math.sin(T[2])
+    fixed = kind.fixed_obstacles if kind.fixed_obstacles is not None else tuple((o.x, o.y, o.radius) for o in base.obstacles)
+    fixed_rel = [(c * (ox - T[0]) + s * (oy - T[1]), -s * (ox - T[0]) + c * (oy - T[1]), r) for ox, oy, r in fixed]
+    if kind.start_ranges is not None or kind.starts is not None:
         for _try in range(1000):
-            rel = tuple(_uniform(rng, r) for r in kind.start_ranges)
-            if math.hypot(rel[0], rel[1]) >= kind.min_distance_m:
+            if kind.start_ranges is not None:
+                rel = tuple(_uniform(rng, r) for r in kind.start_ranges)
+            else:
+                rel = kind.starts[int(rng.integers(len(kind.starts)))]
+            if math.hypot(rel[0], rel[1]) >= kind.min_distance_m and _clear(rel, fixed_rel, margin):
                 break
-        start = _compose(T, rel)
-    elif kind.starts is not None:
-        rel = kind.starts[int(rng.integers(len(kind.starts)))]
+        else:
+            key = f"campaign.kind[{ki}].{'start' if kind.start_ranges is not None else 'starts'}"
+            raise CampaignError(campaign.source, key, f"1000 draws found no start at least {kind.min_distance_m} m "
+                                f"from the target and {margin} m (the obstacle margin) clear of the fixed obstacles")
         start = _compose(T, rel)
     else:
         start = tuple(base.start)
     # the start in the target frame (for obstacle placement)
-    c, s = math.cos(T[2]), math.sin(T[2])
     dx, dy = start[0] - T[0], start[1] - T[1]
     start_rel = (c * dx + s * dy, -s * dx + c * dy)
-    fixed = kind.fixed_obstacles if kind.fixed_obstacles is not None else tuple((o.x, o.y, o.radius) for o in base.obstacles)
-    fixed_rel = [(c * (ox - T[0]) + s * (oy - T[1]), -s * (ox - T[0]) + c * (oy - T[1]), r) for ox, oy, r in fixed]
     obstacles = list(fixed)
+    requested = 0
     if kind.obstacles is not None:
-        for cx, cy, r in _obstacles(rng, kind.obstacles, start_rel, margin, base.position_tolerance_m, fixed_rel):
+        placed, requested = _obstacles(rng, kind.obstacles, start_rel, margin, base.position_tolerance_m, fixed_rel)
+        for cx, cy, r in placed:
             wx, wy, _ = _compose(T, (cx, cy, 0.0))
             obstacles.append((wx, wy, r))
     if kind.noise is not None:
@@ -95,6 +120,9 @@ def make_run(campaign: Campaign, seed: int, index: int, margin: float):
         obstacles=tuple(Obstacle(float(x), float(y), float(r)) for x, y, r in obstacles), noise=noise,
         time_limit_s=float(kind.time_limit_s if kind.time_limit_s is not None else base.time_limit_s),
         name=f"{campaign.name}[{index}] {kind.name}")
+    if info is not None:
+        info["obstacles_requested"] = requested
+        info["obstacles_placed"] = len(obstacles) - len(fixed)
     return sc, kind.name
 
 
@@ -112,4 +140,49 @@ def mission_problems(sc, margin: float, target_tolerance_m: float) -> list:
         dt = math.hypot(sc.target[0] - o.x, sc.target[1] - o.y)
         if dt <= o.radius + target_tolerance_m:
             out.append(f"obstacles[{i}]: it covers the target (centre {dt:.2f} m from it, radius {o.radius} m)")
+    return out
+
+
+def campaign_problems(campaign: Campaign, grid, margin: float) -> list:
+    """What no run of ``campaign`` could fly, found before flying: (key, reason) pairs for
+    start ranges or start poses outside the value grid (target frame, axes x and y), the
+    mission's start outside it or inside a fixed obstacle's margin (kinds without their own
+    start), and fixed obstacles over a kind's target."""
+    out = []
+    lo, hi = grid.lower, grid.upper
+    base = campaign.base
+    tol = base.position_tolerance_m
+
+    def outside(x, y):
+        return not (lo[0] <= x <= hi[0] and lo[1] <= y <= hi[1])
+    for ki, kind in enumerate(campaign.kinds):
+        key = f"campaign.kind[{ki}]"
+        T = tuple(kind.target) if kind.target is not None else tuple(base.target)
+        fixed = kind.fixed_obstacles if kind.fixed_obstacles is not None else tuple(
+            (o.x, o.y, o.radius) for o in base.obstacles)
+        if kind.start_ranges is not None:
+            (x0, x1), (y0, y1) = kind.start_ranges[0], kind.start_ranges[1]
+            if outside(x0, y0) or outside(x1, y1):
+                out.append((f"{key}.start", f"start ranges x {[x0, x1]}, y {[y0, y1]} (target frame) leave the "
+                            f"tables' grid [{lo[0]}, {hi[0]}] x [{lo[1]}, {hi[1]}]"))
+        elif kind.starts is not None:
+            for i, p in enumerate(kind.starts):
+                if outside(p[0], p[1]):
+                    out.append((f"{key}.starts[{i}]", f"start {list(p)} (target frame) is outside the tables' grid "
+                                f"[{lo[0]}, {hi[0]}] x [{lo[1]}, {hi[1]}]"))
+        else:
+            c, s = math.cos(T[2]), math.sin(T[2])
+            dx, dy = base.start[0] - T[0], base.start[1] - T[1]
+            if outside(c * dx + s * dy, -s * dx + c * dy):
+                out.append(("mission.start", f"the start is outside the tables' grid relative to the target of {key}"))
+            for i, (ox, oy, r) in enumerate(fixed):
+                d = math.hypot(base.start[0] - ox, base.start[1] - oy)
+                if d < r + margin:
+                    out.append((f"{key}.obstacles[{i}]" if kind.fixed_obstacles is not None else f"obstacles[{i}]",
+                                f"the start is {'inside the obstacle' if d < r else 'inside its clearance margin'}"
+                                f" ({margin} m)"))
+        for i, (ox, oy, r) in enumerate(fixed):
+            if math.hypot(T[0] - ox, T[1] - oy) <= r + tol:
+                out.append((f"{key}.obstacles[{i}]" if kind.fixed_obstacles is not None else f"obstacles[{i}]",
+                            f"the obstacle covers the target of {key}"))
     return out

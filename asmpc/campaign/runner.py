@@ -53,15 +53,30 @@ def fly_run(config_path, tables_path, campaign_path, seed: int, index: int, cont
     from asmpc.campaign.generate import make_run
     from asmpc.sim import run_mission
     cfg, ctl, camp = _setup(config_path, tables_path, campaign_path, controller_kwargs or {})
-    sc, kind = make_run(camp, seed, index, ctl.obstacle_margin_m)
+    info: dict = {}
+    sc, kind = make_run(camp, seed, index, ctl.obstacle_margin_m, info)
     res = run_mission(ctl, cfg.model, cfg.cost, sc, max_wall_s=max_wall_s)
-    return result_dict(index, kind, sc, res, dubins_time_s(cfg.model, sc.start, sc.target))
+    out = result_dict(index, kind, sc, res, dubins_time_s(cfg.model, sc.start, sc.target))
+    out.update(info)
+    return out
+
+
+class RunError(RuntimeError):
+    """Run ``index`` of a campaign could not be flown (its generation or its worker failed)."""
+
+    def __init__(self, index: int, exc: BaseException):
+        self.index = index
+        super().__init__(f"run {index}: {exc}" if type(exc).__name__ in ("CampaignError", "ConfigError",
+                                                                         "ArtifactError")
+                         else f"run {index}: {type(exc).__name__}: {exc}")
 
 
 def result_dict(index, kind, sc, res, dubins_s) -> dict:
     """The per-run record of a campaign (JSON-able; ``step_us`` kept for the percentiles)."""
     pred = res.predicted_cost
-    ok_pred = pred is not None and math.isfinite(pred) and pred > 0
+    ok_pred = pred is not None and math.isfinite(pred) and pred > 0 and res.steps > 0
+    if res.steps == 0:
+        dubins_s = None            # reached where it started: no ratio to speak of
     return {
         "index": int(index), "kind": kind, "reached": bool(res.reached), "collisions": int(res.collisions),
         "min_clearance_m": float(res.min_clearance_m) if math.isfinite(res.min_clearance_m) else None,
@@ -123,23 +138,37 @@ def run_campaign(config_path, tables_path, campaign_path, seed: int, runs: int, 
     workers must be able to import asmpc and read the three files at the same paths)."""
     kw = dict(controller_kwargs or {})
     bar = Progress(runs, f"campaign seed {seed}", progress)
-    args = (str(config_path), str(tables_path), str(campaign_path), int(seed))
+    # absolute paths: workers (a dask cluster above all) need not share this process's cwd
+    args = (os.path.abspath(config_path), os.path.abspath(tables_path), os.path.abspath(campaign_path), int(seed))
     out = [None] * runs
     if executor:
         from dask.distributed import Client, as_completed
         address = executor[len("dask://"):] if executor.startswith("dask://") else executor
         with Client(address, timeout="30s") as client:
+            if not client.scheduler_info().get("workers"):
+                if progress:
+                    bar.stream.write(f"waiting up to 60 s for a worker at {address}\n")
+                try:
+                    client.wait_for_workers(1, timeout=60)
+                except Exception as exc:      # dask raises its own TimeoutError
+                    raise RunError(0, RuntimeError(f"the scheduler at {address} has no workers ({exc})")) from None
             futs = client.map(fly_run, *[[a] * runs for a in args], range(runs), [kw] * runs,
                               [max_wall_s] * runs, pure=False)
             for fut in as_completed(futs):
-                r = fut.result()
+                try:
+                    r = fut.result()
+                except Exception as exc:
+                    raise RunError(futs.index(fut), exc) from None
                 out[r["index"]] = r
                 bar.update(_failed(r))
         return out
-    workers = workers or os.cpu_count() or 1
-    if workers == 1 or runs == 1:
+    workers = min(workers or os.cpu_count() or 1, runs)
+    if workers == 1:
         for i in range(runs):
-            out[i] = fly_run(*args, i, kw, max_wall_s)
+            try:
+                out[i] = fly_run(*args, i, kw, max_wall_s)
+            except Exception as exc:
+                raise RunError(i, exc) from None
             bar.update(_failed(out[i]))
         return out
     # fork is cheap, but a forked copy of a process running JAX's threads can deadlock: spawn
@@ -149,7 +178,12 @@ def run_campaign(config_path, tables_path, campaign_path, seed: int, runs: int, 
         futs = {pool.submit(fly_run, *args, i, kw, max_wall_s): i for i in range(runs)}
         from concurrent.futures import as_completed as done
         for fut in done(futs):
-            r = fut.result()
+            try:
+                r = fut.result()
+            except Exception as exc:
+                for f in futs:
+                    f.cancel()
+                raise RunError(futs[fut], exc) from None
             out[r["index"]] = r
             bar.update(_failed(r))
     return out
@@ -193,6 +227,8 @@ def summarize(records: list, budget_us: float | None = None, seed: int | None = 
             "sim_time_s": _pct([r["sim_time_s"] for r in rs if r["reached"]], (50, 90)),
             "step_us": _pct(us, (50, 99, 99.9)),
             "overruns": sum(r["overruns"] for r in rs),
+            "obstacles_not_placed": sum(r.get("obstacles_requested", 0) - r.get("obstacles_placed", 0) for r in rs),
+            "stopped_by_wall_clock": [r["index"] for r in rs if r.get("stop_reason")],
             "margin_relaxed_steps": sum(r["margin_relaxed_steps"] for r in rs),
             "statuses": statuses,
             "failed": [r["index"] for r in rs if _failed(r)],

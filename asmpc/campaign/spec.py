@@ -14,7 +14,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from asmpc.config import ConfigError, _parse_toml, _Reader, load_scenario_config
+from asmpc.config import MAX_WORLD_M, ConfigError, _parse_toml, _Reader, load_scenario_config
 
 Range = tuple  # (lo, hi); lo == hi fixes the value
 
@@ -59,13 +59,14 @@ class Campaign:
     cycle: tuple = field(default=(), repr=False)    # kind index per position in the cycle
 
 
-def _range(r: _Reader, name, default, low=None):
+def _range(r: _Reader, name, default, low=None, bound=MAX_WORLD_M):
     v = r.get(name, default)
     if isinstance(v, (int, float)) and not isinstance(v, bool):
         v = [v, v]
     if (not isinstance(v, list) or len(v) != 2 or any(isinstance(x, bool) or not isinstance(x, (int, float))
-                                                       or not math.isfinite(x) for x in v) or v[0] > v[1]):
-        raise r.error(name, v, "a number or a range [lo, hi] with lo <= hi")
+                                                       or not math.isfinite(x) or abs(x) > bound for x in v)
+            or v[0] > v[1]):
+        raise r.error(name, v, f"a number or a range [lo, hi] with lo <= hi, each within ±{bound:g}")
     if low is not None and v[0] < low:
         raise r.error(name, v, f"values >= {low}")
     return float(v[0]), float(v[1])
@@ -99,8 +100,9 @@ def _pose_list(r: _Reader, name, n):
     out = []
     for i, p in enumerate(v):
         if (not isinstance(p, list) or len(p) != n or
-                any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in p)):
-            raise ConfigError(r.source, r.key(f"{name}[{i}]"), p, f"a pose of {n} finite numbers")
+                any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x)
+                    or abs(x) > MAX_WORLD_M for x in p)):
+            raise ConfigError(r.source, r.key(f"{name}[{i}]"), p, f"a pose of {n} finite numbers within ±{MAX_WORLD_M:g}")
         out.append(tuple(map(float, p)))
     return tuple(out)
 
@@ -111,6 +113,8 @@ def _kind(r: _Reader, index: int, n: int) -> Kind:
     target = r.get("target", None)
     if target is not None:
         target = tuple(map(float, r.vector("target", n)))
+        if any(abs(x) > MAX_WORLD_M for x in target):
+            raise r.error("target", list(target), f"a pose within ±{MAX_WORLD_M:g} m")
     ranges = starts = None
     if "start" in r.data and "starts" in r.data:
         raise r.error("starts", r.data["starts"], "either start (ranges) or starts (a pose list), not both")
@@ -147,8 +151,21 @@ def _kind(r: _Reader, index: int, n: int) -> Kind:
     limit = r.get("time_limit_s", None)
     if limit is not None:
         limit = float(r.number("time_limit_s", low=0, low_open=True, high=1e5))
-    kind = Kind(name, weight, target, ranges, starts, float(r.number("min_distance_m", 0.0, low=0)),
-                obstacles, fixed, noise, limit)
+    min_d = float(r.number("min_distance_m", 0.0, low=0, high=MAX_WORLD_M))
+    if min_d > 0:
+        if ranges is not None:
+            far = max(math.hypot(x, y) for x in ranges[0] for y in ranges[1])
+            if far < min_d:
+                raise r.error("min_distance_m", min_d, f"a distance some start of the ranges can keep (the "
+                              f"farthest corner is {far:.3g} m from the target)")
+        elif starts is not None:
+            starts = tuple(p for p in starts if math.hypot(p[0], p[1]) >= min_d)
+            if not starts:
+                raise r.error("min_distance_m", min_d, "a distance some pose of kind.starts keeps from the target")
+        else:
+            raise r.error("min_distance_m", min_d, "no value: it filters drawn starts, and this kind has no "
+                          "start ranges or starts")
+    kind = Kind(name, weight, target, ranges, starts, min_d, obstacles, fixed, noise, limit)
     r.check_unknown()
     return kind
 

@@ -23,12 +23,15 @@ from asmpc.numerics.simplex import SimplexInterpolator
 from asmpc.online.cloud_values import CloudValues, HaloTable, se2_grid_bounds
 from asmpc.online.decision import Decision, Status
 from asmpc.online.frames import GridBounds, as_pose, relative_pose, wrap as _wrap
-from asmpc.online.inputs import local_obstacles, parse_obstacles_within, parse_pose, path_clearance
+from asmpc.online.inputs import local_obstacles, parse_obstacles, parse_pose, path_clearance
 from asmpc.online.tables import Tables
 from asmpc.online.clock import work_ns
 from asmpc.online.cloud_order import coarse_to_fine_order
 from asmpc.online.entry import TargetEntry, path_running_cost
 from asmpc.online.obstacles import DetourCost, PathMask, cost_per_metre, running_estimate
+
+
+_INSIDE = "already inside the tables' target set (V = 0): the mission's own tolerances decide when it ends"
 
 
 class Controller:
@@ -266,8 +269,9 @@ class Controller:
         if why is not None:
             return self._fallback(Status.INVALID_TARGET, t0, s,
                                   f"target must be 3 real finite numbers (x, y, heading): {why}")
-        # None or float64 (k, 3); a long list is read in slices within half the budget
-        obs, why, read, total = parse_obstacles_within(obstacles, (c0 or 0) + 500.0 * self.budget_us)
+        # None or float64 (k, 3). Every obstacle is read, whatever the budget: one left unread
+        # could be the one ahead (a list of 10,000 costs milliseconds; an array microseconds)
+        obs, why = parse_obstacles(obstacles)
         if why is not None:
             return self._fallback(Status.INVALID_OBSTACLES, t0, s,
                                   f"obstacles must be an iterable of (x, y, radius >= 0) triples of real "
@@ -306,10 +310,12 @@ class Controller:
         ty = -sb * (t[0] - s[0]) + cb * (t[1] - s[1])
         # finishing inside the horizon is scored only from outside the target set: inside it
         # (V = 0) every path would "enter" at its first sample and the vehicle would creep
-        near_target = (self._entry.enabled() and self._entry.in_reach(tx, ty) and
-                       not (math.hypot(ex, ey) <= self._entry.tol_p and abs(eth) <= self._entry.tol_h))
+        near_target = inside_target = False
+        if self._entry.enabled() and self._entry.in_reach(tx, ty):
+            inside_target = math.hypot(ex, ey) <= self._entry.tol_p and abs(eth) <= self._entry.tol_h
+            near_target = not inside_target
         if obs is None and not near_target:
-            fast = self._fast(t0, s, budget_ns)         # no obstacle, no entry: the common step
+            fast = self._fast(t0, s, budget_ns, inside_target)   # no obstacle, no entry: the common step
             if fast is not None:
                 return fast
         if c0 is None:                                  # CPU clock at the step's start, estimated
@@ -317,8 +323,6 @@ class Controller:
         deadline = c0 + budget_ns                       # on this thread's CPU clock (asmpc/online/clock.py)
         margin = self.obstacle_margin_m
         blocked, relaxed, kept, cut = None, False, margin, []
-        if read < total:
-            cut.append(f"read {read} of {total} obstacles (pass a float64 (k, 3) array for large sets)")
         if obs is not None:
             # the nearest obstacle is always masked; the others while the evaluation still fits
             masked = self._mask(s, obs, margin, deadline - 1.5 * self._full_ns)
@@ -376,11 +380,12 @@ class Controller:
         status = Status.BUDGET_EXCEEDED if cut else (Status.MARGIN_RELAXED if relaxed else Status.OK)
         msg = "; ".join(([f"budget {self.budget_us:.0f} us: " + ", ".join(cut)] if cut else []) +
                         ([f"clearance margin {margin} m relaxed to {kept:g} m: no path kept it"] if relaxed else []) +
-                        ([f"enters the target after {duration:.2f} s"] if best_k is not None and best_k == k else []))
+                        ([f"enters the target after {duration:.2f} s"] if best_k is not None and best_k == k else []) +
+                        ([_INSIDE] if inside_target else []))
         return Decision(self._controls[best_i][:segs], self.tables.segment_s, pred, best_j, int(self._order[best_i]),
                         status, elapsed, evaluated, msg, duration_s=duration, margin_relaxed=relaxed)
 
-    def _fast(self, t0, s, budget_ns):
+    def _fast(self, t0, s, budget_ns, inside_target=False):
         """The obstacle-free step far from the target: one pass over the cloud, nothing else.
         None when the budget does not cover 1.5 passes (the general path chunks it)."""
         start = time.perf_counter_ns()
@@ -406,7 +411,7 @@ class Controller:
                             elapsed, self._n, f"budget {self.budget_us:.0f} us: step took {elapsed:.0f} us",
                             duration_s=k * self._sample_s)
         return Decision(ctl, self.tables.segment_s, pred, best_j, int(self._order[i]), Status.OK, elapsed,
-                        self._n, "", duration_s=k * self._sample_s)
+                        self._n, _INSIDE if inside_target else "", duration_s=k * self._sample_s)
 
     def _detours(self, s, online, margin, tx, ty, deadline, cut):
         """Detour and barrier costs (N,) of the on-line obstacles that can matter (a disk of
