@@ -324,8 +324,9 @@ class Controller:
         margin = self.obstacle_margin_m
         blocked, relaxed, kept, cut = None, False, margin, []
         if obs is not None:
-            # the nearest obstacle is always masked; the others while the evaluation still fits
-            masked = self._mask(s, obs, margin, deadline - 1.5 * self._full_ns)
+            # the nearest obstacle is always masked; the others while what follows still fits
+            # (the evaluation, a possible relaxation of the margin: ~2 passes' worth)
+            masked = self._mask(s, obs, margin, deadline - 2.5 * self._full_ns)
             if masked is not None:
                 blocked, hit, clearance, done, in_reach = masked
                 if done < in_reach:
@@ -424,12 +425,14 @@ class Controller:
         R = online[:, 2] + (margin + self.detour_slack_m)
         L2 = tx * tx + ty * ty
         u = np.clip((bx * tx + by * ty) / max(L2, 1e-300), 0.0, 1.0)
-        gap = np.hypot(bx - u * tx, by - u * ty) - R
+        qx, qy = bx - u * tx, by - u * ty                  # local coordinates: squares cannot overflow
+        gap = np.sqrt(qx * qx + qy * qy) - R               # (np.hypot costs 25 ns a value here)
         idx = np.flatnonzero(gap < det.reach)                 # NaN never passes
         if idx.size == 0:
             return None
         if idx.size > 1:
-            idx = idx[np.argsort(np.hypot(bx[idx], by[idx]) - R[idx], kind="stable")]
+            bi, ci = bx[idx], by[idx]
+            idx = idx[np.argsort(np.sqrt(bi * bi + ci * ci) - R[idx], kind="stable")]
         left = deadline - work_ns() - 1.5 * self._full_ns
         fit = int(max(0.0, left) // max(det.pass_ns, 1.0))
         if fit < idx.size:

@@ -235,7 +235,11 @@ def local_obstacles(s, obs, reach: float):
                 far = True
     else:
         with np.errstate(over="ignore", invalid="ignore"):
-            d = np.hypot(obs[:, 0] - sx, obs[:, 1] - sy)
+            dx, dy = obs[:, 0] - sx, obs[:, 1] - sy
+            if max(np.abs(dx).max(), np.abs(dy).max()) < 1e150:
+                d = np.sqrt(dx * dx + dy * dy)      # 10x cheaper than np.hypot; squares < 1e300
+            else:
+                d = np.hypot(dx, dy)
         ins = np.flatnonzero(d < obs[:, 2])
         inside = [(int(i), float(d[i]), float(obs[i, 2])) for i in ins]
         far = bool((d > FAR_M).any())

@@ -69,7 +69,7 @@ class PathMask:
             out.sort(key=lambda o: o[3] - o[2])
             return out
         dx, dy = obs[:, 0] - s[0], obs[:, 1] - s[1]
-        dist = np.hypot(dx, dy)
+        dist = np.sqrt(dx * dx + dy * dy)      # local obstacles (inputs.local_obstacles): no overflow
         gap = dist - obs[:, 2]
         idx = np.flatnonzero(gap <= margin + self.reach)      # NaN never passes
         idx = idx[np.argsort(gap[idx], kind="stable")]
@@ -125,7 +125,8 @@ class PathMask:
             end = np.full(self.n, math.inf)
             for low, bx, by, r, _ in found:
                 np.minimum(along, np.sqrt(np.maximum(low + (bx * bx + by * by), 0.0)) - r, out=along)
-                np.minimum(end, np.hypot(self.px1[-1] - bx, self.py1[-1] - by) - r, out=end)
+                ex, ey = self.px1[-1] - bx, self.py1[-1] - by
+                np.minimum(end, np.sqrt(ex * ex + ey * ey) - r, out=end)
             return along, end
         return blocked, hit, clearance, len(found)
 
@@ -174,8 +175,10 @@ class DetourCost:
 
     def add_many(self, B: np.ndarray, R: np.ndarray, tx: float, ty: float) -> None:
         """Add the detours and barriers of the disks with body-frame centres ``B`` (k, 2) and
-        radii ``R`` (k,) to :attr:`penalty`, as (k, N) arrays: the ~45 numpy calls are paid once
-        for all k disks (a call costs ~1 µs on 745 points, more than its arithmetic)."""
+        radii ``R`` (k,) to :attr:`penalty`: the tests as (k, N) arrays (the numpy calls are paid
+        once for all k disks; a call costs ~1 µs on 745 points, more than its arithmetic), the
+        square roots and the atan2 only on the (disk, point) pairs that need them, summed per
+        point with ``bincount``."""
         now = work_ns()
         bx, by = B[:, :1], B[:, 1:2]
         Rc = R.reshape(-1, 1)
@@ -183,12 +186,12 @@ class DetourCost:
         ax = self.ex - bx                                  # (k, N): end point - centre
         ay = self.ey - by
         da2 = ax * ax + ay * ay
-        inner = da2 < R2
-        if inner.any():
-            da = np.sqrt(da2)
-            inward = np.maximum(-(self.hx * ax + self.hy * ay) / np.maximum(da, 1e-12), 0.0)
-            bar = np.where(inner, (Rc - da) * (1.0 + inward), 0.0)
-            self.penalty += self.cost_per_m * bar.sum(axis=0)
+        row, col = np.nonzero(da2 < R2)                   # end points inside a disk: the barrier
+        if row.size:
+            da = np.sqrt(da2[row, col])
+            inward = np.maximum(-(self.hx[col] * ax[row, col] + self.hy[col] * ay[row, col]) / np.maximum(da, 1e-12), 0.0)
+            bar = (R[row] - da) * (1.0 + inward)
+            self.penalty += self.cost_per_m * np.bincount(col, weights=bar, minlength=len(self.penalty))
         # the segment end point -> target passes within R of the centre (closest point at s in [0, 1])
         cx, cy = tx - bx, ty - by                          # (k, 1): target - centre
         dx, dy = cx - ax, cy - ay                          # target - end point
@@ -201,18 +204,23 @@ class DetourCost:
         if not blocked.any():
             self.pass_ns = running_estimate(self.pass_ns, (work_ns() - now) / len(R))
             return
+        # the exact detour on the blocked (obstacle, point) pairs only, summed per point
+        row, col = np.nonzero(blocked)
+        ax, ay, da2 = ax[row, col], ay[row, col], da2[row, col]
+        cx, cy, Rv = cx[row, 0], cy[row, 0], Rc[row, 0]
+        R2 = Rv * Rv
         # arc = ∠(a, b) - acos(R/|a|) - acos(R/|b|) with one atan2: the angle of
         # (P + iQ)(R - i t_a)(R - i t_b), P = a·b, Q = |a × b|, t = tangent lengths
         ta = np.sqrt(np.maximum(da2 - R2, 0.0))            # end point inside R: no tangent
-        tb = np.sqrt(np.maximum(cx * cx + cy * cy - R2, 0.0))   # (k, 1)
+        tb = np.sqrt(np.maximum(cx * cx + cy * cy - R2, 0.0))
         P = ax * cx + ay * cy
         Q = np.abs(ax * cy - ay * cx)
         U = R2 - ta * tb
-        W = Rc * (ta + tb)
+        W = Rv * (ta + tb)
         arc = np.arctan2(Q * U - P * W, P * U + Q * W)
-        length = ta + tb + Rc * np.maximum(arc, 0.0)
-        extra = np.where(blocked, np.maximum(length - np.sqrt(L2), 0.0), 0.0)
-        self.penalty += self.cost_per_m * extra.sum(axis=0)
+        length = ta + tb + Rv * np.maximum(arc, 0.0)
+        extra = np.maximum(length - np.sqrt(L2[row, col]), 0.0)
+        self.penalty += self.cost_per_m * np.bincount(col, weights=extra, minlength=len(self.penalty))
         self.pass_ns = running_estimate(self.pass_ns, (work_ns() - now) / len(R))
 
 
