@@ -237,3 +237,56 @@ def test_cli_mission_with_start_in_an_obstacle_margin_or_covered_target_exits_2(
         p.write_text(base.replace("center = [4.0, 1.5]\nradius = 0.8", f"center = {center}\nradius = {radius}"))
         r = _run(EXAMPLES / "unicycle.toml", "--scenario", p, "--tables", default_build.path)
         assert r.returncode == 2 and needle in r.stderr and str(p) in r.stderr, r.stderr
+
+
+# ---------------------------------------------------------------- found by a new-user trial
+def test_unsatisfiable_min_distance_is_refused(tmp_path):
+    for body in ('[campaign]\n[[campaign.kind]]\nstart = { x = [0, 0.1], y = [0, 0.1] }\nmin_distance_m = 5.0\n',
+                 '[campaign]\n[[campaign.kind]]\nstarts = [[0.1, 0.0, 0.0]]\nmin_distance_m = 5.0\n',
+                 '[campaign]\n[[campaign.kind]]\nmin_distance_m = 5.0\n',
+                 '[campaign]\n[[campaign.kind]]\nstart = { x = [-1e308, 1e308] }\n'):
+        with pytest.raises(ConfigError) as e:
+            load_campaign(_campaign_file(tmp_path, body))
+        assert e.value.key.startswith("campaign.kind[0].")
+
+
+def test_drawn_starts_keep_clear_of_fixed_obstacles(tmp_path):
+    body = ('[campaign]\n[[campaign.kind]]\nstart = { x = [2.0, 4.0], y = [-1.0, 1.0] }\n'
+            'obstacles = [{ center = [3.0, 0.0], radius = 0.6 }]\n')
+    camp = load_campaign(_campaign_file(tmp_path, body))
+    for i in range(100):
+        sc, _ = make_run(camp, 0, i, 0.5)
+        assert math.hypot(sc.start[0] - 3.0, sc.start[1]) >= 0.6 + 0.5
+    from asmpc.campaign.generate import CampaignError
+    impossible = load_campaign(_campaign_file(tmp_path, body.replace("radius = 0.6", "radius = 5.0")))
+    with pytest.raises(CampaignError):
+        make_run(impossible, 0, 0, 0.5)
+
+
+@pytest.mark.parametrize("body, needle", [
+    ('[campaign]\n[[campaign.kind]]\nstart = { x = [30.0, 40.0] }\n', "campaign.kind[0].start"),
+    ('[campaign]\n[[campaign.kind]]\nstart = { x = 5.0 }\nobstacles = [{ center = [0.0, 0.0], radius = 1.0 }]\n',
+     "covers the target"),
+    ('[campaign]\n[[campaign.kind]]\nobstacles = [{ center = [0.1, 0.0], radius = 0.5 }]\n', "start is inside"),
+])
+def test_cli_campaigns_that_no_run_could_fly_exit_2(default_build, tmp_path, body, needle):
+    r = _run(EXAMPLES / "unicycle.toml", "--scenario", _campaign_file(tmp_path, body), "--tables", default_build.path,
+             "--monte-carlo", 2)
+    assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("extra, needle", [
+    (["--executor", "dask://127.0.0.1:notaport"], "PORT"),
+    (["--executor", "dask://127.0.0.1"], "PORT"),
+    (["--run-index", "7", "--monte-carlo", "5"], "--run-index"),
+    (["--run-index", "1", "--workers", "2"], "--workers"),
+])
+def test_cli_more_bad_campaign_options_exit_2(default_build, extra, needle):
+    r = _run(EXAMPLES / "unicycle.toml", "--scenario", MIXED, "--tables", default_build.path, *extra)
+    assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+def test_cli_campaign_options_without_a_campaign_exit_2(default_build):
+    r = _run(EXAMPLES / "unicycle.toml", "--scenario", EXAMPLES / "thesis_5_6_2.toml", "--tables",
+             default_build.path, "--workers", 2)
+    assert r.returncode == 2 and "[campaign]" in r.stderr

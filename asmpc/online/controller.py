@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Iterable, Optional, Sequence, Union
 
 import numpy as np
 
@@ -30,6 +31,12 @@ from asmpc.online.cloud_order import coarse_to_fine_order
 from asmpc.online.entry import TargetEntry, path_running_cost
 from asmpc.online.obstacles import DetourCost, PathMask, cost_per_metre, running_estimate
 
+
+#: what the step accepts as a pose: (x, y, θ) [m, m, rad] as a tuple, list or (3,) array of
+#: real numbers (asmpc/online/inputs.py says exactly what is refused)
+PoseLike = Union[Sequence[float], np.ndarray]
+#: obstacles: None or an iterable of (x, y, r) [m] triples, e.g. a float64 (k, 3) array
+ObstaclesLike = Optional[Union[Iterable[Sequence[float]], np.ndarray]]
 
 _INSIDE = "already inside the tables' target set (V = 0): the mission's own tolerances decide when it ends"
 
@@ -204,7 +211,7 @@ class Controller:
     def _in_table(self, e):
         return self._grid_bounds.contains(e)
 
-    def value(self, state, target, time_to_go_s: float | None = None) -> float:
+    def value(self, state: PoseLike, target: PoseLike, time_to_go_s: float | None = None) -> float:
         """Interpolated V at ``state`` for ``target`` (NaN if invalid or outside the table; never raises).
 
         For finite-horizon tables ``time_to_go_s`` picks V_T at that time to go (a multiple
@@ -231,7 +238,7 @@ class Controller:
             return math.nan
 
     # ------------------------------------------------------------------ the step
-    def step(self, state, target, obstacles=()) -> Decision:
+    def step(self, state: PoseLike, target: PoseLike, obstacles: ObstaclesLike = ()) -> Decision:
         """One AS-MPC decision for ``state`` = (x, y, θ) towards ``target`` = (x, y, θ) [m, rad].
 
         ``obstacles``: None or any iterable of circles (x, y, radius) [m] in the world frame,

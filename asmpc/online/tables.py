@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+from typing import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -107,7 +109,8 @@ def _finite(path, check, name, arr):
         raise ArtifactError(path, check, f"{name} holds {k} non-finite value(s)")
 
 
-def load_tables(path, trusted_keys=None, *, max_bytes=None) -> Tables:
+def load_tables(path: str | os.PathLike, trusted_keys: Sequence | None = None, *,
+                max_bytes: int | None = None) -> Tables:
     """Load and verify an artifact; raises :class:`ArtifactError` naming the file and check.
 
     ``trusted_keys``: Ed25519 public keys (PEM or raw files/bytes); when given, the artifact
