@@ -134,6 +134,11 @@ class Controller:
         self._replan_k = int(round(k))                # path sample at which a replanned decision ends
         self._n_samples = samples - 1
         self._replan_segs = min(tables.segments, int(math.ceil(self.replan_s / tables.segment_s - 1e-9)))
+        # Python-level copies for the fast path (list indexing beats numpy scalar access)
+        self._order_list = [int(v) for v in order]
+        self._pred_list = paths[:, self._replan_k].tolist()      # body-frame state where a decision ends
+        self._entry_on = self._entry.enabled()
+        self._entry_r2 = (self._entry.reach + self._entry.tol_p) ** 2
         self._grid_bounds = GridBounds(tables.grid)
         self._v_max = tables.v_max
         self._nan3 = np.full(3, np.nan)
@@ -318,7 +323,7 @@ class Controller:
         # finishing inside the horizon is scored only from outside the target set: inside it
         # (V = 0) every path would "enter" at its first sample and the vehicle would creep
         near_target = inside_target = False
-        if self._entry.enabled() and self._entry.in_reach(tx, ty):
+        if self._entry_on and tx * tx + ty * ty <= self._entry_r2:     # the target within reach
             inside_target = math.hypot(ex, ey) <= self._entry.tol_p and abs(eth) <= self._entry.tol_h
             near_target = not inside_target
         if obs is None and not near_target:
@@ -405,20 +410,21 @@ class Controller:
         i = int(j.argmin())
         best_j = float(j[i])
         end = time.perf_counter_ns()
-        self._full_ns = running_estimate(self._full_ns, end - start, 0.1)      # capped: a stall counts 2x only
+        took = end - start                  # running estimate, a stall counted 2x at most (running_estimate)
+        self._full_ns = 0.9 * self._full_ns + 0.1 * (took if took < 2.0 * self._full_ns else 2.0 * self._full_ns)
         if not math.isfinite(best_j):
             return self._fallback(Status.UNREACHABLE, t0, s, "no cloud point has a finite value")
         if best_j - self._cost[i] >= self._v_max:
             return self._fallback(Status.UNREACHABLE, t0, s, "no cloud point can reach the target (V = v_max)")
         k = self._replan_k
-        elapsed = (time.perf_counter_ns() - t0) / 1e3
         ctl = self._controls[i] if k == self._n_samples else self._controls[i][:self._replan_segs]
-        pred = self._world(s, *self._paths[i, k].tolist())
+        pred = self._world(s, *self._pred_list[i])
+        elapsed = (time.perf_counter_ns() - t0) / 1e3
         if elapsed > self.budget_us:
-            return Decision(ctl, self.tables.segment_s, pred, best_j, int(self._order[i]), Status.BUDGET_EXCEEDED,
-                            elapsed, self._n, f"budget {self.budget_us:.0f} us: step took {elapsed:.0f} us",
+            return Decision(ctl, self.tables.segment_s, pred, best_j, self._order_list[i], Status.BUDGET_EXCEEDED,
+                            elapsed, self._n, f"budget {self.budget_us:g} us: step took {elapsed:.0f} us",
                             duration_s=k * self._sample_s)
-        return Decision(ctl, self.tables.segment_s, pred, best_j, int(self._order[i]), Status.OK, elapsed,
+        return Decision(ctl, self.tables.segment_s, pred, best_j, self._order_list[i], Status.OK, elapsed,
                         self._n, _INSIDE if inside_target else "", duration_s=k * self._sample_s)
 
     def _detours(self, s, online, margin, tx, ty, deadline, cut):

@@ -36,6 +36,10 @@ from asmpc.online.clock import work_ns
 #: squared distance can overflow
 BIG_RADIUS_M = 1.0e6
 
+#: the nearest obstacles in reach that are masked whatever the budget (~30 µs each here): a
+#: decision may come late, but not through one of them. Past these, the deadline decides.
+ALWAYS_MASKED = 32
+
 
 def running_estimate(est: float, measured: float, weight: float = 0.2) -> float:
     """Update a running time estimate [ns]. A measurement above 2× the estimate (the process
@@ -83,9 +87,9 @@ class PathMask:
         return cb * dx + sb * dy, -sb * dx + cb * dy, r, dist
 
     def mask(self, near, margin: float, deadline_ns: float):
-        """Masks for the obstacles ``near`` (from :meth:`in_reach`), processed in order, as many
-        as fit before ``deadline_ns`` (:func:`~asmpc.online.clock.work_ns`) by the running
-        per-pass estimate. Returns (blocked, hit, clearance, done):
+        """Masks for the obstacles ``near`` (from :meth:`in_reach`), processed in order: the
+        first ``ALWAYS_MASKED``, then as many as fit before ``deadline_ns``
+        (:func:`~asmpc.online.clock.work_ns`) by the running per-pass estimate. Returns (blocked, hit, clearance, done):
         ``blocked`` marks paths within radius + margin (or, for a vehicle already inside the
         margin, closer than it is now), ``hit`` paths that enter an obstacle, ``clearance()``
         every path's smallest and end clearance [m] (computed only when needed), ``done`` the
@@ -98,7 +102,7 @@ class PathMask:
         # how many passes fit, from the running estimate (the nearest one always runs): one
         # clock read before and one after, not two per obstacle
         left = (deadline_ns - start) / max(self.pass_ns, 1.0)
-        fit = len(near) if left >= len(near) else max(1, int(left))
+        fit = len(near) if left >= len(near) else max(ALWAYS_MASKED, int(left))
         for bx, by, r, dist in near[:fit]:
             np.multiply(self.px1, -2.0 * bx, out=d2)
             np.add(d2, self.q1, out=d2)
