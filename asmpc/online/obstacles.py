@@ -36,9 +36,10 @@ from asmpc.online.clock import work_ns
 #: squared distance can overflow
 BIG_RADIUS_M = 1.0e6
 
-#: the nearest obstacles in reach that are masked whatever the budget (~30 µs each here): a
-#: decision may come late, but not through one of them. Past these, the deadline decides.
-ALWAYS_MASKED = 32
+#: the nearest obstacles in reach that are masked whatever the budget (~35 µs each here): a
+#: decision may come late, but not through one of them. Past these, the deadline decides
+#: (600–3,000 obstacles over 120 m × 120 m put 3–6 in reach; 10,000 over 90 m × 90 m, ~33).
+ALWAYS_MASKED = 16
 
 
 def running_estimate(est: float, measured: float, weight: float = 0.2) -> float:
@@ -103,7 +104,11 @@ class PathMask:
         # clock read before and one after, not two per obstacle
         left = (deadline_ns - start) / max(self.pass_ns, 1.0)
         fit = len(near) if left >= len(near) else max(ALWAYS_MASKED, int(left))
-        for bx, by, r, dist in near[:fit]:
+        for n, (bx, by, r, dist) in enumerate(near[:fit]):
+            # the estimate is an average: past the always-masked ones, look at the clock
+            # every 4 passes so that slower passes cannot run far past the deadline
+            if n >= ALWAYS_MASKED and n % 4 == 0 and work_ns() > deadline_ns:
+                break
             np.multiply(self.px1, -2.0 * bx, out=d2)
             np.add(d2, self.q1, out=d2)
             np.multiply(self.py1, -2.0 * by, out=tmp)
