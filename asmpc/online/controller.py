@@ -120,8 +120,7 @@ class Controller:
         tgt = tables.target or {}
         self._entry = TargetEntry(px1, py1, th1, q1, cum, self._sample_s,
                                   float(tgt.get("position_tolerance_m", 0.0)) if tgt.get("kind") == "pose" else 0.0,
-                                  float(tgt.get("heading_tolerance_rad", 0.0)) if tgt.get("kind") == "pose" else 0.0,
-                                  buf)
+                                  float(tgt.get("heading_tolerance_rad", 0.0)) if tgt.get("kind") == "pose" else 0.0)
         tol_p = self._entry.tol_p
         self._detour = DetourCost(paths[:, -1, 0], paths[:, -1, 1], paths[:, -1, 2], self._reach,
                                   cost_per_metre(tables.grid, tables.V, tables.v_max, tol_p))
@@ -356,7 +355,7 @@ class Controller:
                 if blocked.all():
                     if cut:
                         return self._least_bad(t0, s, clearance, Status.BUDGET_EXCEEDED,
-                                               f"budget {self.budget_us:.0f} us: {cut[0]}; every masked path "
+                                               f"budget {self.budget_us:g} us: {cut[0]}; every masked path "
                                                "enters an obstacle; flying the clearest")
                     return self._least_bad(t0, s, clearance)
         penalty = None
@@ -391,11 +390,11 @@ class Controller:
         if elapsed > self.budget_us and not cut:
             cut.append(f"step took {elapsed:.0f} us")
         status = Status.BUDGET_EXCEEDED if cut else (Status.MARGIN_RELAXED if relaxed else Status.OK)
-        msg = "; ".join(([f"budget {self.budget_us:.0f} us: " + ", ".join(cut)] if cut else []) +
+        msg = "; ".join(([f"budget {self.budget_us:g} us: " + ", ".join(cut)] if cut else []) +
                         ([f"clearance margin {margin} m relaxed to {kept:g} m: no path kept it"] if relaxed else []) +
                         ([f"enters the target after {duration:.2f} s"] if best_k is not None and best_k == k else []) +
                         ([_INSIDE] if inside_target else []))
-        return Decision(self._controls[best_i][:segs], self.tables.segment_s, pred, best_j, int(self._order[best_i]),
+        return Decision(self._controls[best_i][:segs], self.tables.segment_s, pred, best_j, self._order_list[best_i],
                         status, elapsed, evaluated, msg, duration_s=duration, margin_relaxed=relaxed)
 
     def _fast(self, t0, s, budget_ns, inside_target=False):
@@ -410,8 +409,7 @@ class Controller:
         i = int(j.argmin())
         best_j = float(j[i])
         end = time.perf_counter_ns()
-        took = end - start                  # running estimate, a stall counted 2x at most (running_estimate)
-        self._full_ns = 0.9 * self._full_ns + 0.1 * (took if took < 2.0 * self._full_ns else 2.0 * self._full_ns)
+        self._full_ns = running_estimate(self._full_ns, end - start, 0.1)
         if not math.isfinite(best_j):
             return self._fallback(Status.UNREACHABLE, t0, s, "no cloud point has a finite value")
         if best_j - self._cost[i] >= self._v_max:

@@ -63,16 +63,14 @@ class TargetEntry:
 
     ``px1, py1, th1`` (S-1, N): path samples after the start, sample-major, body frame;
     ``q1`` = px1² + py1²; ``cum`` (N, S) cumulative running cost; ``sample_s`` the time
-    between samples [s]. Buffers are shared with the obstacle mask (same shape).
+    between samples [s].
     """
 
-    def __init__(self, px1, py1, th1, q1, cum, sample_s: float, tol_p: float, tol_h: float, buf):
-        self.px1, self.py1, self.th1, self.q1 = px1, py1, th1, q1
+    def __init__(self, px1, py1, th1, q1, cum, sample_s: float, tol_p: float, tol_h: float):
         self.cum1 = np.ascontiguousarray(cum[:, 1:].T)      # (S-1, N), sample-major
         self.sample_s = float(sample_s)
         self.tol_p, self.tol_h = float(tol_p), float(tol_h)
         self.reach = float(np.sqrt(q1.max())) if q1.size else 0.0
-        self._d2, self._tmp = buf
         # broad phase: a uniform grid of cell size tol_p over the body frame, every path sample
         # (flat index k * N + i of the sample-major arrays) listed by cell (CSR layout)
         self.N = px1.shape[1]
@@ -91,9 +89,6 @@ class TargetEntry:
 
     def enabled(self) -> bool:
         return self.tol_p > 0.0 and self.tol_h > 0.0
-
-    def in_reach(self, bx: float, by: float) -> bool:
-        return math.hypot(bx, by) <= self.reach + self.tol_p
 
     def entries(self, bx: float, by: float, phi: float):
         """Paths that enter the target, for the target at (bx, by) in the body frame and the

@@ -170,14 +170,6 @@ class DetourCost:
         self.penalty = np.zeros(len(ex))
         self.pass_ns = 30_000.0
 
-    def relevant(self, bx, by, R, tx, ty) -> bool:
-        """Can the disk (bx, by, R) hold a cloud end point, or cross a straight line from the
-        cloud to the target (tx, ty)? (Those lie within ``reach`` of the segment vehicle ->
-        target.)"""
-        L2 = tx * tx + ty * ty
-        s = 0.0 if L2 == 0.0 else min(1.0, max(0.0, (bx * tx + by * ty) / L2))
-        return math.hypot(bx - s * tx, by - s * ty) < R + self.reach
-
     def add(self, bx, by, R, tx, ty) -> None:
         """Add the detour and barrier of one disk (bx, by, R) to :attr:`penalty`."""
         self.add_many(np.array([[bx, by]]), np.array([R]), tx, ty)
