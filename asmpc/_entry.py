@@ -6,6 +6,7 @@ asmpc-run then say which extra to install (exit 2) instead of dying on an Import
 
 from __future__ import annotations
 
+import errno
 import importlib.util
 import sys
 
@@ -28,13 +29,28 @@ def require_offline(tool: str) -> None:
         sys.exit(EXIT_BAD_INPUT)
 
 
+def _output_guard(main) -> None:
+    """Run a CLI; a stdout or stderr that cannot be written (a full disk, a closed pipe) is an
+    exit 2 with one line, not a traceback."""
+    try:
+        main()
+    except OSError as e:
+        if e.errno not in (errno.ENOSPC, errno.EPIPE, errno.EIO, errno.EBADF):
+            raise
+        try:
+            print(f"error: cannot write the output: {e.strerror or e}", file=sys.stderr)
+        except OSError:
+            pass
+        sys.exit(EXIT_BAD_INPUT)
+
+
 def build() -> None:
     require_offline("asmpc-build")
     from asmpc.cli import build_main
-    build_main()
+    _output_guard(build_main)
 
 
 def run() -> None:
     require_offline("asmpc-run")
     from asmpc.cli import run_main
-    run_main()
+    _output_guard(run_main)

@@ -43,6 +43,8 @@ def _check_outputs(outputs, inputs):
         p = Path(out)
         if p.is_dir():
             _fail(f"cannot write {out}: is a directory ({opt})")
+        if p.exists() and not p.is_file():      # a FIFO or a device: writing it could block or fail
+            _fail(f"cannot write {out}: not a regular file ({opt})")
         try:
             p.parent.mkdir(parents=True, exist_ok=True)
             probe = p.parent / f".{p.name}.probe-{os.getpid()}"
@@ -247,7 +249,10 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
         if not allow_config_mismatch:
             _fail(msg + ", or pass --allow-config-mismatch")
         click.echo(f"warning: {msg} (flying anyway: --allow-config-mismatch)", err=True)
-    ctl = Controller(tables, budget_us=budget_us)
+    try:
+        ctl = Controller(tables, budget_us=budget_us)
+    except (ValueError, MemoryError) as e:       # loaded, but its contents cannot be flown
+        _fail(f"{tables_path}: refused (controller): {e}")
     campaign_mode = monte_carlo is not None or run_index is not None or _has_campaign(scenario)
     if not campaign_mode:
         for flag, given in (("--seed", seed), ("--workers", workers), ("--executor", executor)):

@@ -68,8 +68,9 @@ def _num_ok(x, integer=False) -> bool:
     if isinstance(x, bool):
         return False
     if integer:
-        return isinstance(x, int)
-    return isinstance(x, int) or (isinstance(x, float) and math.isfinite(x))
+        return isinstance(x, int) and abs(x) < 2 ** 63
+    # an int beyond float range would overflow wherever it is used as a float
+    return (isinstance(x, int) and abs(x) <= 1e308) or (isinstance(x, float) and math.isfinite(x))
 
 
 def _fmt(x) -> str:
@@ -557,7 +558,7 @@ def _min_sweeps(cfg) -> int:
         extent = math.pi if g.periodic[i] else max(abs(g.lower[i]), abs(g.upper[i]))
         if rates[i] > 0:
             need = max(need, extent / (rates[i] * cfg.value.dt_s))
-    return int(math.ceil(need))
+    return int(math.ceil(min(need, 1e15)))      # a subnormal rate or dt_s gives inf: capped, then refused
 
 
 def check_work(cfg: "VehicleConfig") -> WorkEstimate:
@@ -756,6 +757,9 @@ def load_vehicle_config(path, text: str | None = None) -> VehicleConfig:
 
     cl = r.table("cloud", required=False)
     res = cl.vector("merge_resolution", n, [0.05] * n, low=0, high=MAX_WORLD_M)
+    if any(0 < x < 1e-6 for x in res):
+        raise cl.error("merge_resolution", res, "cells of 0 (keep the axis exact) or >= 1e-6 "
+                       "(smaller ones overflow the cell index and collapse the cloud)")
     ref = cl.vector("reference_levels", nu, [2 * x - 1 if x > 1 else 1 for x in levels], integer=True, low=1,
                     high=MAX_CONTROLS)
     for i in range(nu):

@@ -53,7 +53,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {e}", file=sys.stderr)
         sys.exit(EXIT_BAD_INPUT)
     s = artifact_summary(t)
-    print(to_json(s) if args.as_json else format_summary(s))
+    try:
+        print(to_json(s) if args.as_json else format_summary(s), flush=True)
+    except OSError as e:                    # a full disk or a closed pipe on stdout
+        print(f"error: cannot write the output: {e.strerror or e}", file=sys.stderr)
+        sys.exit(EXIT_BAD_INPUT)
     return 0
 
 

@@ -465,3 +465,35 @@ def test_mission_fuzz_gives_no_traceback(default_config, tmp_path):
             crashes.append((i, kind, f"{type(e).__name__}: {e}"))
     assert not crashes, crashes[:10]
     assert refused_n >= 75
+
+
+# ---------------------------------------------------------------- found by a second new-user trial
+@pytest.mark.parametrize("key, value, match", [
+    ("dt_s", "1e-320", "value.max_iterations"),            # a subnormal step: sweeps overflowed to inf
+    ("fallback_control", "[1" + "0" * 400 + ", 0.2]", "runtime.fallback_control"),   # an int beyond float range
+    ("merge_resolution", "[1e-20, 1e-20, 1e-20]", "cloud.merge_resolution"),      # collapsed the cloud
+])
+def test_overflowing_config_values_are_refused(default_config_text, key, value, match):
+    e = refused(edit_toml(default_config_text, **{key: value}))
+    assert match in str(e)
+
+
+def test_outputs_that_are_not_regular_files_and_a_full_stdout_exit_2(small_build, tmp_path):
+    cfg = EXAMPLES / "unicycle.toml"
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    for opt, path in (("--plot", fifo), ("--log", "/dev/full")):
+        r = cli("run", cfg, "--scenario", EXAMPLES / "thesis_5_6_2.toml", "--tables", small_build.path,
+                "--allow-config-mismatch", opt, path, timeout=60)
+        assert r.returncode == 2 and "not a regular file" in r.stderr, r.stderr
+    with open("/dev/full", "w") as full:
+        r = subprocess.run([sys.executable, "-m", "asmpc.inspect_cli", small_build.path], stdout=full,
+                           stderr=subprocess.PIPE, text=True, timeout=60)
+    assert r.returncode == 2 and "cannot write the output" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_keygen_creates_the_key_directory(tmp_path):
+    pytest.importorskip("cryptography")
+    r = subprocess.run([sys.executable, "-m", "asmpc.artifacts_schema.seal", "keygen", str(tmp_path / "keys" / "k")],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and (tmp_path / "keys" / "k.pub").exists(), r.stderr

@@ -262,10 +262,14 @@ def _main(argv) -> int:
               "(writes PATH, the private key, and PATH.pub)", file=sys.stderr)
         return 2
     try:
+        os.makedirs(os.path.dirname(os.path.abspath(argv[1])), exist_ok=True)
         priv, pub = generate_key_pair(argv[1])
         kid = key_id(load_public_key(pub)).hex()
     except SealError as e:
         print(f"error: {e.detail}", file=sys.stderr)
+        return 2
+    except OSError as e:
+        print(f"error: cannot write the key pair {argv[1]}: {e.strerror or e}", file=sys.stderr)
         return 2
     print(f"private key {priv} (keep it on the build host), public key {pub} (key id {kid[:16]}…)")
     return 0

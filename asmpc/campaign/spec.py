@@ -64,7 +64,7 @@ def _range(r: _Reader, name, default, low=None, bound=MAX_WORLD_M):
     if isinstance(v, (int, float)) and not isinstance(v, bool):
         v = [v, v]
     if (not isinstance(v, list) or len(v) != 2 or any(isinstance(x, bool) or not isinstance(x, (int, float))
-                                                       or not math.isfinite(x) or abs(x) > bound for x in v)
+                                                       or abs(x) > bound or not math.isfinite(x) for x in v)
             or v[0] > v[1]):
         raise r.error(name, v, f"a number or a range [lo, hi] with lo <= hi, each within ±{bound:g}")
     if low is not None and v[0] < low:
@@ -100,8 +100,8 @@ def _pose_list(r: _Reader, name, n):
     out = []
     for i, p in enumerate(v):
         if (not isinstance(p, list) or len(p) != n or
-                any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x)
-                    or abs(x) > MAX_WORLD_M for x in p)):
+                any(isinstance(x, bool) or not isinstance(x, (int, float)) or abs(x) > MAX_WORLD_M
+                    or not math.isfinite(x) for x in p)):
             raise ConfigError(r.source, r.key(f"{name}[{i}]"), p, f"a pose of {n} finite numbers within ±{MAX_WORLD_M:g}")
         out.append(tuple(map(float, p)))
     return tuple(out)

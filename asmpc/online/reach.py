@@ -47,7 +47,8 @@ class BackwardReach:
     def can_reach(self, state, set_pose, within_s: float) -> bool:
         """True if C at ``set_pose`` can be reached from ``state`` within ``within_s`` seconds
         (False for invalid input or a state outside the table)."""
-        if not within_s >= 0.0:
+        if isinstance(within_s, bool) or not isinstance(within_s, (int, float, np.integer, np.floating)) \
+                or not within_s >= 0.0:
             return False
         t = self.time_to_reach(state, set_pose)
         return bool(t <= within_s)
