@@ -395,13 +395,11 @@ class VehicleConfig:
         return np.array(list(itertools.product(*axes)), dtype=float)
 
     def control_epsilon(self, levels=None) -> float:
-        """Covering radius of Ω_ε in velocity space, for models whose f is affine in u with unit
-        gain (the unicycle: |f(u) - f(u')| = |u - u'|): half the spacing per axis, Euclidean."""
-        lo, hi = self.model.control_bounds()
+        """ε of Prop. 5.5.1: the covering radius of Ω_ε in velocity space, computed by the model
+        (``Model.control_epsilon``: sup over the states of |f(x, u) - f(x, u_ε)|, which carries
+        the control gains)."""
         levels = self.control_levels if levels is None else levels
-        half = [(hi[i] - lo[i]) / (2 * (levels[i] - 1)) if levels[i] > 1 else (hi[i] - lo[i]) / 2
-                for i in range(len(levels))]
-        return float(np.sqrt(np.sum(np.square(half))))
+        return float(self.model.control_epsilon(tuple(levels)))
 
 
 def _target(t: "_Reader", model, default_kind=None) -> TargetConfig:

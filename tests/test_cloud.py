@@ -14,7 +14,7 @@ def _reintegrate(model, cost, seq, segment_s, substeps):
     h = segment_s / substeps
     for u in seq:
         for _ in range(substeps):
-            z = rk4_step(lambda z, u, xp: np.concatenate([model.f(z[:3], u, np), [cost(z[:3], u, np)]]),
+            z = rk4_step(lambda z, u, xp: np.concatenate([model.f(z[:3], u, None, np), [cost(z[:3], u, np)]]),
                          np.concatenate([x, [0.0]]), u, h, np)
             x, c = z[:3], c + z[3]
             states.append(x)

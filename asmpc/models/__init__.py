@@ -5,7 +5,7 @@ units of states and controls, control bounds, and its invariance (what the runti
 transform the stored cloud by). ``make_model(name, parameters)`` builds one from a config.
 """
 
-from asmpc.models.base import Model, ParameterRange, QuadraticRunningCost
+from asmpc.models.base import Model, ParameterRange, QuadraticRunningCost, Symmetry
 from asmpc.models.unicycle import Unicycle
 from asmpc.models.integrators import SingleIntegrator, DoubleIntegrator
 
@@ -27,5 +27,5 @@ def make_model(name: str, parameters: dict) -> Model:
     return cls(**parameters)
 
 
-__all__ = ["Model", "ParameterRange", "QuadraticRunningCost", "Unicycle", "SingleIntegrator", "DoubleIntegrator",
+__all__ = ["Model", "Symmetry", "ParameterRange", "QuadraticRunningCost", "Unicycle", "SingleIntegrator", "DoubleIntegrator",
            "MODELS", "make_model"]

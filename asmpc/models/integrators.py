@@ -13,7 +13,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from asmpc.models.base import ParameterRange
+from asmpc.models.base import ParameterRange, Symmetry, unit_gain_epsilon
 
 _MAX_RANGE = 1.0e5     # the largest extent a value grid may span per axis (m, m/s)
 
@@ -34,6 +34,7 @@ class SingleIntegrator:
     name: ClassVar[str] = "single_integrator"
     invariance: ClassVar[str] = "translation"
     heading_axes: ClassVar[tuple[int, ...]] = ()
+    disturbance_names: ClassVar[tuple[str, ...]] = ()
     parameter_ranges: ClassVar[dict[str, ParameterRange]] = {
         "dim": ParameterRange(1, 8, "", "number of axes", integer=True),
         "max_speed_mps": ParameterRange(0.0, 50.0, "m/s", "|velocity| bound per axis", low_open=True),
@@ -53,6 +54,10 @@ class SingleIntegrator:
         return tuple(range(self.dim))
 
     @property
+    def symmetry(self) -> Symmetry:
+        return Symmetry("translation", tuple(range(self.dim)), ())
+
+    @property
     def state_names(self):
         return tuple(f"x{i}" for i in range(self.dim))
 
@@ -68,8 +73,13 @@ class SingleIntegrator:
     def control_units(self):
         return ("m/s",) * self.dim
 
-    def f(self, x, u, xp=np):
+    def f(self, x, u, d=None, xp=np):
+        """x' = u (no disturbance input: ``d`` is ignored)."""
         return u + 0.0 * x
+
+    def control_epsilon(self, levels_per_axis) -> float:
+        lo, hi = self.control_bounds()
+        return unit_gain_epsilon(lo, hi, levels_per_axis)
 
     def control_bounds(self):
         v = self.max_speed_mps
@@ -94,6 +104,8 @@ class DoubleIntegrator:
     invariance: ClassVar[str] = "none"
     heading_axes: ClassVar[tuple[int, ...]] = ()
     translation_axes: ClassVar[tuple[int, ...]] = (0,)
+    symmetry: ClassVar[Symmetry] = Symmetry("none", (), (1,))
+    disturbance_names: ClassVar[tuple[str, ...]] = ()
     parameter_ranges: ClassVar[dict[str, ParameterRange]] = {
         "max_accel_mps2": ParameterRange(0.0, 100.0, "m/s^2", "|acceleration| bound", low_open=True),
     }
@@ -108,8 +120,13 @@ class DoubleIntegrator:
         """|p'| = |v| <= the grid's largest |v|; |v'| <= max_accel."""
         return np.array([max(abs(lower[1]), abs(upper[1])), float(self.max_accel_mps2)])
 
-    def f(self, x, u, xp=np):
+    def f(self, x, u, d=None, xp=np):
+        """(v, a) (no disturbance input: ``d`` is ignored)."""
         return xp.stack([x[..., 1], u[..., 0] + 0.0 * x[..., 0]], axis=-1)
+
+    def control_epsilon(self, levels_per_axis) -> float:
+        lo, hi = self.control_bounds()
+        return unit_gain_epsilon(lo, hi, levels_per_axis)
 
     def control_bounds(self):
         return np.array([-self.max_accel_mps2]), np.array([self.max_accel_mps2])

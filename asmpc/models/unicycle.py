@@ -15,7 +15,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from asmpc.models.base import ParameterRange
+from asmpc.models.base import ParameterRange, Symmetry, current_of, unit_gain_epsilon
 
 #: the largest mission area a value grid may span [m] (a grid is over the pose relative to the target)
 MAX_RANGE_M = 1.0e5
@@ -33,6 +33,8 @@ class Unicycle:
     control_names: ClassVar[tuple[str, ...]] = ("turn_rate", "speed")
     control_units: ClassVar[tuple[str, ...]] = ("rad/s", "m/s")
     invariance: ClassVar[str] = "se2"
+    symmetry: ClassVar[Symmetry] = Symmetry("se2", (0, 1, 2), ())
+    disturbance_names: ClassVar[tuple[str, ...]] = ("current_x", "current_y")
     heading_axes: ClassVar[tuple[int, ...]] = (2,)
     #: f does not depend on these state axes (the DP's shift fast path uses it)
     translation_axes: ClassVar[tuple[int, ...]] = (0, 1)
@@ -52,10 +54,17 @@ class Unicycle:
             raise ValueError(f"min_speed_mps = {self.min_speed_mps!r}: expected <= max_speed_mps "
                              f"({self.max_speed_mps!r})")
 
-    def f(self, x, u, xp=np):
+    def f(self, x, u, d=None, xp=np):
+        """(w cos θ + c_x, w sin θ + c_y, turn rate); ``d`` = current (c_x, c_y) [m/s] or None."""
         th = x[..., 2]
         w = u[..., 1]
-        return xp.stack([w * xp.cos(th), w * xp.sin(th), u[..., 0] + 0.0 * th], axis=-1)
+        cx, cy = current_of(d, xp, th)
+        return xp.stack([w * xp.cos(th) + cx, w * xp.sin(th) + cy, u[..., 0] + 0.0 * th], axis=-1)
+
+    def control_epsilon(self, levels_per_axis) -> float:
+        """ε of Prop. 5.5.1: f is affine in (turn rate, speed) with unit gains."""
+        lo, hi = self.control_bounds()
+        return unit_gain_epsilon(lo, hi, levels_per_axis)
 
     def control_bounds(self):
         return (np.array([-self.max_turn_rate_radps, self.min_speed_mps]),

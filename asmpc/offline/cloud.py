@@ -69,7 +69,7 @@ class _Dynamics:
         self.model, self.n_states = model, len(model.state_names)
 
     def __call__(self, x, u, xp):
-        return self.model.f(x, u, xp)
+        return self.model.f(x, u, None, xp)
 
     def __hash__(self):
         return hash((type(self.model), tuple(sorted(self.model.parameters().items()))))

@@ -47,7 +47,7 @@ def _stage(model, cost, dt, substeps, target=None, constraints=None):
     n = len(model.state_names)
 
     def aug(z, u, xp):
-        dx = model.f(z[..., :n], u, xp)
+        dx = model.f(z[..., :n], u, None, xp)
         return xp.concatenate([dx, cost(z[..., :n], u, xp)[..., None]], axis=-1)
 
     def run(x, u):

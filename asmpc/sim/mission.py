@@ -75,7 +75,7 @@ def run_mission(controller, model, running_cost, scenario, *, max_wall_s: float 
     s_std = np.asarray(scenario.noise.sensor_std) if scenario.noise else np.zeros(n)
 
     def aug(z, u, xp):
-        return xp.concatenate([model.f(z[:n], u, xp), [running_cost(z[:n], u, xp)]])
+        return xp.concatenate([model.f(z[:n], u, None, xp), [running_cost(z[:n], u, xp)]])
 
     predicted = controller.value(x, target)
     t, cost, collisions, inside = 0.0, 0.0, 0, False
