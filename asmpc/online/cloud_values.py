@@ -177,6 +177,18 @@ class CloudValues:
         """Memory held by the buffers [bytes] (the halo table is counted by itself)."""
         return int(sum(a.nbytes for c in self._chunks for a in (c.points_h, c.Y, c.Z, c.f, c.idx_f, c.idx, c.vals, c.J)))
 
+    def point_rows(self, k: int):
+        """Writable views of chunk ``k``'s point rows (n, N_k) and cost row (N_k,): a caller
+        that changes the cloud per step (slice selection) writes into them in place."""
+        c = self._chunks[k]
+        return c.points_h[:self.n], c.vals[2 * self.n + 1]
+
+    def load(self, points_rows: np.ndarray, cost: np.ndarray) -> None:
+        """Copy a whole cloud's point rows (n, N) and cost (N,) into the chunks' buffers."""
+        for (lo, hi), c in zip(self.bounds, self._chunks):
+            np.copyto(c.points_h[:self.n], points_rows[:, lo:hi])
+            np.copyto(c.vals[2 * self.n + 1], cost[lo:hi])
+
     def set_map(self, A) -> None:
         """Take the step's affine map A (n, n+1): body-frame [p; 1] -> grid units [nodes]."""
         np.copyto(self._A, A)

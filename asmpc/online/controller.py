@@ -1,15 +1,22 @@
-"""The AS-MPC step (SPEC §6): move the stored cloud to the sampled state, mask points whose
-path enters an obstacle, evaluate running cost + V at every remaining point by simplex
-interpolation, apply the control sequence of the best point.
+"""The AS-MPC step (SPEC §6): select the stored cloud for the vehicle's body velocities, move
+it to the sampled pose, mask points whose path enters an obstacle, evaluate running cost + V
+at every remaining point by simplex interpolation, apply the control sequence of the best point.
 
-SE(2) reduction: V is tabulated over e = the pose relative to the target, so with
-φ = θ - θ_t and R(·) a planar rotation, a body-frame cloud point d = (dx, dy, dθ) lands at
+Reduction by the model's symmetry (``Tables.symmetry``: pose axes (x, y, ψ), velocity axes):
+V is tabulated over e = the pose relative to the target (and, for a "full" value table, the
+absolute body velocities). With φ = ψ - ψ_t and R(·) a planar rotation, a cloud point with
+body-frame displacement d = (dx, dy, dψ) and end velocities w lands at
 
-    e_point = (R(-θ_t)(p - p_t) + R(φ) d_xy,  θ - θ_t + dθ)
+    e_point = (R(-ψ_t)(p - p_t) + R(φ) d_xy + R(-ψ_t) c Δ,  ψ - ψ_t + dψ,  w)
 
-— one rotation of the cloud per step, for any target. Obstacles are moved into the body
-frame instead of moving every path sample into the world (cheaper: few obstacles, many
-samples). The step never raises: see :class:`~asmpc.online.decision.Status`.
+— one affine map of the cloud per step (built from the symmetry, no 3-D assumption), for any
+target; c is the current estimate (world frame, m/s): with body velocities relative to the
+water a constant current drifts every path by c t exactly. The cloud is chosen by the
+sampled body velocities: the slice nearest to them, or (``selection = "interpolate"``) the
+multilinear blend of the 2^k slices around them — point i of every slice is the same control
+sequence, so the blend is point by point. Obstacles are moved into the body frame instead of
+moving every path sample into the world. The step never raises: see
+:class:`~asmpc.online.decision.Status`.
 """
 
 from __future__ import annotations
@@ -24,7 +31,8 @@ from asmpc.numerics.simplex import SimplexInterpolator
 from asmpc.online.cloud_values import CloudValues, HaloTable, se2_grid_bounds
 from asmpc.online.decision import Decision, Status
 from asmpc.online.frames import GridBounds, as_pose, relative_pose, wrap as _wrap
-from asmpc.online.inputs import local_obstacles, parse_obstacles, parse_pose, path_clearance
+from asmpc.online.inputs import local_obstacles, parse_obstacles, parse_pose, parse_vector, path_clearance
+from asmpc.online.slices import SliceSelector, cloud_view, slice_stack, symmetry_of, value_view
 from asmpc.online.tables import Tables
 from asmpc.online.clock import work_ns
 from asmpc.online.cloud_order import coarse_to_fine_order
@@ -32,8 +40,9 @@ from asmpc.online.entry import TargetEntry, path_running_cost
 from asmpc.online.obstacles import DetourCost, PathMask, cost_per_metre, running_estimate
 
 
-#: what the step accepts as a pose: (x, y, θ) [m, m, rad] as a tuple, list or (3,) array of
-#: real numbers (asmpc/online/inputs.py says exactly what is refused)
+#: what the step accepts as a state: the model's n state values (x, y, ψ and, for a dynamic
+#: AUV, its body velocities) [SI units] as a tuple, list or (n,) array of real numbers
+#: (asmpc/online/inputs.py says exactly what is refused); a target is a pose (x, y, ψ)
 PoseLike = Union[Sequence[float], np.ndarray]
 #: obstacles: None or an iterable of (x, y, r) [m] triples, e.g. a float64 (k, 3) array
 ObstaclesLike = Optional[Union[Iterable[Sequence[float]], np.ndarray]]
@@ -41,20 +50,49 @@ ObstaclesLike = Optional[Union[Iterable[Sequence[float]], np.ndarray]]
 _INSIDE = "already inside the tables' target set (V = 0): the mission's own tolerances decide when it ends"
 
 
+class _Slice:
+    """What the step needs of one cloud slice, in the controller's (coarse-to-fine) order:
+    pose paths for obstacles and entry, the cost, the states where decisions end."""
+
+    def __init__(self, ctl, points, paths, cost, pose_axes, replan_k, tol_p, tol_h, cost_per_m, rc_json,
+                 segment_s, controls):
+        ix, iy, ipsi = pose_axes
+        order = ctl._order
+        self.points = np.ascontiguousarray(points[order])                     # (N, n)
+        full = paths[order]                                                   # (N, S, n)
+        self.paths = np.ascontiguousarray(full[:, :, [ix, iy, ipsi]])         # pose columns
+        self.paths.setflags(write=False)
+        self.cost = np.ascontiguousarray(cost[order])
+        self.cost.setflags(write=False)
+        px1 = np.ascontiguousarray(self.paths[:, 1:, 0].T)
+        py1 = np.ascontiguousarray(self.paths[:, 1:, 1].T)
+        th1 = np.ascontiguousarray(self.paths[:, 1:, 2].T)
+        q1 = px1 ** 2 + py1 ** 2
+        self.pathmask = PathMask(px1, py1, q1, ctl._maskbuf(q1.shape))
+        self.reach = self.pathmask.reach
+        samples = full.shape[1]
+        cum = path_running_cost(controls, rc_json, segment_s, samples, self.cost)
+        self.entry = TargetEntry(px1, py1, th1, q1, cum, ctl._sample_s, tol_p, tol_h)
+        self.detour = DetourCost(self.paths[:, -1, 0], self.paths[:, -1, 1], self.paths[:, -1, 2], self.reach,
+                                 cost_per_m)
+        self.full_paths = full                                # for predictions (velocities too)
+        self.pred_list = full[:, replan_k].tolist()           # state where a replanned decision ends
+
+
 class Controller:
     """Set up once per artifact (OSQP-style), then call :meth:`step` every Δ (or every
     ``replan_s``).
 
     ``budget_us`` / ``chunk_size`` / ``obstacle_margin_m`` / ``replan_s`` override the
-    artifact's values. The whole step (validation, obstacle mask, detour costs, evaluation)
-    runs against one deadline, ``budget_us`` of this thread's CPU time (a preempted step keeps
-    its complete decision, see :mod:`asmpc.online.clock`): obstacles are masked nearest first
-    and the deadline is checked before each one; the cloud is evaluated in one pass when the time left
-    allows it (the common case: no per-chunk overhead), else in chunks of ``chunk_size``
-    points, each started only if its measured time still fits. Whatever was cut short gives
-    BUDGET_EXCEEDED with the best decision so far; a step past its budget is never OK. The
-    cloud is stored in a coarse-to-fine order (farthest-point), so any prefix of chunks covers
-    the attainable set evenly.
+    artifact's values. The whole step (validation, slice selection, obstacle mask, detour
+    costs, evaluation) runs against one deadline, ``budget_us`` of this thread's CPU time (a
+    preempted step keeps its complete decision, see :mod:`asmpc.online.clock`): obstacles are
+    masked nearest first and the deadline is checked before each one; the cloud is evaluated
+    in one pass when the time left allows it (the common case: no per-chunk overhead), else in
+    chunks of ``chunk_size`` points, each started only if its measured time still fits.
+    Whatever was cut short gives BUDGET_EXCEEDED with the best decision so far; a step past
+    its budget is never OK. The cloud is stored in a coarse-to-fine order (farthest-point),
+    so any prefix of chunks covers the attainable set evenly.
 
     A path is masked when it comes within radius + ``obstacle_margin_m`` of an obstacle (the
     margin leaves room to turn away at the next step); the margin is dropped only when no
@@ -63,6 +101,13 @@ class Controller:
     so the vehicle turns away while margin-keeping paths still exist. A path that enters the
     target set part-way is scored by its running cost up to entry (V = 0 there, as in the
     DP) and the decision lasts until entry only (``Decision.duration_s``).
+
+    Dynamic vehicles (velocity axes in the symmetry): the cloud slice is chosen from the
+    sampled velocities (see the module docstring); obstacles, target entry and detours use
+    the nearest slice's paths (the blend is used for the values only). With a current
+    estimate, the end points are shifted by c Δ exactly; obstacles are inflated by |c| Δ
+    (conservative: the drift of any sample is at most that) and target entry is not scored
+    (the caller replans when the vehicle enters the target set).
     """
 
     def __init__(self, tables: Tables, budget_us: float | None = None, chunk_size: int | None = None,
@@ -84,103 +129,179 @@ class Controller:
         self.detour_slack_m = float(self.obstacle_margin_m if detour_slack_m is None else detour_slack_m)
         if not (self.detour_slack_m >= 0 and math.isfinite(self.detour_slack_m)):
             raise ValueError(f"detour_slack_m must be >= 0, got {detour_slack_m!r}")
-        self._interp = SimplexInterpolator(tables.grid, np)      # single-point queries (value())
-        self._Vp = self._interp.pad(tables.V)
-        self._VTp = None if tables.V_T is None else [self._interp.pad(v) for v in tables.V_T]
-        # the cloud in coarse-to-fine order; Decision.index maps back to the artifact's order
-        order = coarse_to_fine_order(tables.cloud_points)
+        cloud, value = cloud_view(tables), value_view(tables)
+        self._cloud, self._value = cloud, value
+        pose_axes, vel_axes = symmetry_of(tables)
+        self._pose_axes, self._vel_axes = pose_axes, vel_axes
+        self._n = cloud.points.shape[2]                     # states
+        n_state = self._n
+        self.n_states = n_state
+        if tuple(cloud.slice_axes) != tuple(vel_axes[:len(cloud.slice_axes)]) or \
+                (len(cloud.slice_axes) and tuple(cloud.slice_axes) != tuple(vel_axes)):
+            raise ValueError(f"cloud slice axes {cloud.slice_axes} are not the model's velocity axes {vel_axes}")
+        grid = value.grid
+        axes = tuple(value.state_axes)                      # the state axis of each grid axis
+        self._grid_axes = axes
+        ng = len(axes)
+        self._interp = SimplexInterpolator(grid, np)      # single-point queries (value())
+        self._Vp = self._interp.pad(value.V)
+        self._VTp = None if value.V_T is None else [self._interp.pad(v) for v in value.V_T]
+        # the cloud in coarse-to-fine order (of the middle slice's end poses); point i is the
+        # same control sequence in every slice, so one order serves them all
+        P = cloud.n_slices
+        mid = P // 2
+        order = coarse_to_fine_order(cloud.points[mid][:, list(pose_axes)])
         self._order = order
-        pts = np.ascontiguousarray(tables.cloud_points[order])
-        paths = tables.cloud_paths[order]
-        self._paths = paths
-        self._controls = tables.cloud_controls[order]
-        self._cost = np.ascontiguousarray(tables.cloud_cost[order])
-        self._n = len(self._cost)
-        for a in (self._paths, self._controls, self._cost):
-            a.setflags(write=False)              # decisions hand out views: nobody may edit them
-        # the step's evaluator: halo-padded V, preallocated buffers; one pass or chunks
-        reach = se2_grid_bounds(tables.grid, pts)
-        self._halo = HaloTable(tables.grid, tables.V, *reach)
-        self._full = CloudValues(self._halo, pts, self._cost, *reach, chunk_size=self._n)
-        self._parts = CloudValues(self._halo, pts, self._cost, *reach, chunk_size=self.chunk_size)
-        self._full_ns = 50_000.0                 # running estimates of the evaluation [ns]
-        self._chunk_ns = 50_000.0
-        # path samples after the start, sample-major (S-1, N), their |p|², shared buffers
-        px1 = np.ascontiguousarray(paths[:, 1:, 0].T)
-        py1 = np.ascontiguousarray(paths[:, 1:, 1].T)
-        th1 = np.ascontiguousarray(paths[:, 1:, 2].T)
-        q1 = px1 ** 2 + py1 ** 2
-        buf = (np.empty_like(q1), np.empty_like(q1))
-        self._pathmask = PathMask(px1, py1, q1, buf)
-        self._reach = self._pathmask.reach
-        samples = paths.shape[1]
-        self._sample_s = tables.delta_s / (samples - 1)
-        cum = path_running_cost(self._controls, tables.attrs.get("/value", {}).get("running_cost_json", "{}"),
-                                tables.segment_s, samples, self._cost)
-        tgt = tables.target or {}
-        self._entry = TargetEntry(px1, py1, th1, q1, cum, self._sample_s,
-                                  float(tgt.get("position_tolerance_m", 0.0)) if tgt.get("kind") == "pose" else 0.0,
-                                  float(tgt.get("heading_tolerance_rad", 0.0)) if tgt.get("kind") == "pose" else 0.0)
-        tol_p = self._entry.tol_p
-        self._detour = DetourCost(paths[:, -1, 0], paths[:, -1, 1], paths[:, -1, 2], self._reach,
-                                  cost_per_metre(tables.grid, tables.V, tables.v_max, tol_p))
+        self._controls = cloud.controls[order]
+        self._controls.setflags(write=False)
+        self._N = len(order)
+        self._order_list = [int(v) for v in order]      # Decision.index: the artifact's order
+        samples = cloud.paths.shape[2]
+        self._sample_s = cloud.delta_s / (samples - 1)
+        self._segment_s = cloud.delta_s / cloud.segments
+        self._delta_s = cloud.delta_s
         rp = getattr(tables, "replan_s", None) if replan_s is None else replan_s
-        self.replan_s = float(tables.delta_s if rp is None or rp == 0 else rp)
+        self.replan_s = float(cloud.delta_s if rp is None or rp == 0 else rp)
         k = self.replan_s / self._sample_s
-        if not (self._sample_s - 1e-12 <= self.replan_s <= tables.delta_s + 1e-9) or abs(k - round(k)) > 1e-6:
+        if not (self._sample_s - 1e-12 <= self.replan_s <= cloud.delta_s + 1e-9) or abs(k - round(k)) > 1e-6:
             raise ValueError(f"replan_s = {self.replan_s} s: expected a multiple of the path sample time "
-                             f"{self._sample_s:.6g} s, at most Δ = {tables.delta_s} s")
+                             f"{self._sample_s:.6g} s, at most Δ = {cloud.delta_s} s")
         self._replan_k = int(round(k))                # path sample at which a replanned decision ends
         self._n_samples = samples - 1
-        self._replan_segs = min(tables.segments, int(math.ceil(self.replan_s / tables.segment_s - 1e-9)))
-        # Python-level copies for the fast path (list indexing beats numpy scalar access)
-        self._order_list = [int(v) for v in order]
-        self._pred_list = paths[:, self._replan_k].tolist()      # body-frame state where a decision ends
-        self._entry_on = self._entry.enabled()
-        self._entry_r2 = (self._entry.reach + self._entry.tol_p) ** 2
-        self._grid_bounds = GridBounds(tables.grid)
-        self._v_max = tables.v_max
-        self._nan3 = np.full(3, np.nan)
+        self._replan_segs = min(cloud.segments, int(math.ceil(self.replan_s / self._segment_s - 1e-9)))
+        tgt = value.target or {}
+        pose_target = tgt.get("kind") == "pose"
+        tol_p = float(tgt.get("position_tolerance_m", 0.0)) if pose_target else 0.0
+        tol_h = float(tgt.get("heading_tolerance_rad", 0.0)) if pose_target else 0.0
+        cpm = cost_per_metre(grid, value.V, value.v_max, tol_p)     # grid axes x, y first
+        self._bufs = {}
+        self._slices = [_Slice(self, cloud.points[p], cloud.paths[p], cloud.cost[p], pose_axes, self._replan_k,
+                               tol_p, tol_h, cpm, value.running_cost_json, self._segment_s, self._controls)
+                        for p in range(P)]
+        self._selector = SliceSelector(cloud.slice_lower, cloud.slice_upper, cloud.slice_points,
+                                       cloud.selection if P > 1 else "nearest")
+        # the evaluator's points: the cloud columns of the grid axes, per slice (P, ng, N)
+        cols = list(axes)
+        gpts = np.stack([s.points[:, cols].T for s in self._slices])            # (P, ng, N)
+        gcost = np.stack([s.cost for s in self._slices])                         # (P, N)
+        self._gpts, self._gcost = gpts, gcost
+        self._blend = P > 1 and self._selector.selection == "interpolate"
+        if self._blend:          # per interpolation cell, the corner slices stacked for one matmul
+            self._stack_pts = slice_stack(gpts.reshape(P, -1), self._selector)     # (cells, 2^k, ng*N)
+            self._stack_cost = slice_stack(gcost, self._selector)                  # (cells, 2^k, N)
+        # the frame map: grid units g = A [p; 1], built from the symmetry once
         self._lo = [float(v) for v in self._interp.lower]
         self._inv = [float(v) for v in self._interp.inv_spacing]
-        self._map = np.zeros((3, 4))          # body-frame [d; 1] -> grid units, filled per step
-        self._map[2, 2] = self._inv[2]
+        ix, iy, ipsi = pose_axes
+        self._gx, self._gy, self._gpsi = axes.index(ix), axes.index(iy), axes.index(ipsi)
+        A = np.zeros((ng, ng + 1))
+        A[self._gpsi, self._gpsi] = self._inv[self._gpsi]
+        self._vel_rows = [(j, a) for j, a in enumerate(axes) if a not in pose_axes]
+        for j, _a in self._vel_rows:           # absolute end velocities: g = (w - lower) / spacing
+            A[j, j] = self._inv[j]
+            A[j, -1] = -self._lo[j] * self._inv[j]
+        self._map = A
+        # grid-unit bounds of every slice moved anywhere in the table
+        lo_b, hi_b = se2_grid_bounds(grid, np.concatenate([g.T for g in gpts])[:, [self._gx, self._gy, self._gpsi]])
+        g_low, g_high = np.zeros(ng), np.zeros(ng)
+        for b, j in enumerate((self._gx, self._gy, self._gpsi)):
+            g_low[j], g_high[j] = lo_b[b], hi_b[b]
+        for j, _a in self._vel_rows:
+            g_low[j] = (gpts[:, j].min() - self._lo[j]) * self._inv[j] - 1e-9
+            g_high[j] = (gpts[:, j].max() - self._lo[j]) * self._inv[j] + 1e-9
+        # a current shifts the end points by up to |c| Δ: room for MAX_CURRENT_MPS in the halo
+        drift = self.MAX_CURRENT_MPS * cloud.delta_s
+        for j in (self._gx, self._gy):
+            g_low[j] -= drift * self._inv[j]
+            g_high[j] += drift * self._inv[j]
+        self._halo = HaloTable(grid, value.V, g_low, g_high)
+        self._full = CloudValues(self._halo, gpts[mid].T, gcost[mid], g_low, g_high, chunk_size=self._N)
+        self._parts = CloudValues(self._halo, gpts[mid].T, gcost[mid], g_low, g_high, chunk_size=self.chunk_size)
+        self._full_pts, self._full_cost = self._full.point_rows(0)
+        self._loaded = mid          # slice (or -1: a blend) held by the evaluator's buffers
+        self._parts_loaded = mid
+        self._wbuf = np.empty((1, self._selector.n_corners))
+        self._full_ns = 50_000.0                 # running estimates of the evaluation [ns]
+        self._chunk_ns = 50_000.0
+        self._use(self._slices[mid])
+        self._entry_on = self._entry.enabled()
+        self._entry_r2 = (self._entry.reach + self._entry.tol_p) ** 2
+        self._grid_bounds = GridBounds(grid)
+        self._v_max = value.v_max
+        self._nan = np.full(n_state, np.nan)
+        self._t_names = tuple(getattr(tables, "state_names", ()))
+
+    #: the largest current estimate the step accepts [m/s] (the halo is sized for it)
+    MAX_CURRENT_MPS = 5.0
+
+    def _maskbuf(self, shape):
+        """Two scratch arrays of ``shape`` shared by every slice's PathMask."""
+        if shape not in self._bufs:
+            self._bufs[shape] = (np.empty(shape), np.empty(shape))
+        return self._bufs[shape]
+
+    def _use(self, sl):
+        """Make slice ``sl`` the one whose paths the obstacle mask, entry and detours use."""
+        self._slice = sl
+        self._pathmask, self._entry, self._detour = sl.pathmask, sl.entry, sl.detour
+        self._paths, self._cost, self._pred_list = sl.paths, sl.cost, sl.pred_list
+        self._reach = sl.reach
 
     @property
     def cost_per_m(self) -> float:
         """V's cost per metre used for detours around on-line obstacles [cost units / m]."""
         return self._detour.cost_per_m
 
+    @property
+    def position_range_m(self) -> float:
+        """The largest distance to the target [m] the value grid covers in every direction
+        (its smaller half-extent over x and y): a caller with a farther waypoint gives the
+        controller a nearer target on the leg (a carrot)."""
+        g = self._value.grid
+        return float(min(-g.lower[self._gx], g.upper[self._gx], -g.lower[self._gy], g.upper[self._gy]))
+
     # ------------------------------------------------------------------ helpers
-    @staticmethod
-    def _world(state, dx, dy, dth):
-        """World pose reached from ``state`` by the body-frame displacement (dx, dy, dθ)."""
-        c, s = math.cos(state[2]), math.sin(state[2])
-        return np.array([state[0] + c * dx - s * dy, state[1] + s * dx + c * dy, _wrap(state[2] + dth)])
+    def _world(self, state, sample, drift=None):
+        """World state reached from ``state`` by the body-frame cloud state ``sample`` (pose
+        axes: displacement; velocity axes: absolute), plus a world ``drift`` (dx, dy) [m]."""
+        ix, iy, ipsi = self._pose_axes
+        c, s = math.cos(state[ipsi]), math.sin(state[ipsi])
+        out = np.array(sample, dtype=float)
+        dx, dy = sample[ix], sample[iy]
+        out[ix] = state[ix] + c * dx - s * dy + (0.0 if drift is None else drift[0])
+        out[iy] = state[iy] + s * dx + c * dy + (0.0 if drift is None else drift[1])
+        out[ipsi] = _wrap(state[ipsi] + sample[ipsi])
+        return out
 
     def _fallback(self, status, t0, state=None, message="", escape_from=None):
         """The documented fallback (see :class:`Decision`). With ``escape_from`` (obstacles
         (k, 3) that contain the vehicle or are in reach): the cloud path whose end point is
         clearest of them, ties broken by the clearance along the path (artifact order)."""
         tb = self.tables
+        seg = self._segment_s
         if escape_from is not None and state is not None:
+            sl = self._slice
+            pose = self._pose(state)
             # end points first (cheap); the whole paths only of those tied for the clearest end
-            _, end = path_clearance(tb.cloud_paths[:, [0, -1]], state, escape_from)
+            _, end = path_clearance(sl.paths[:, [0, -1]], pose, escape_from)
             tied = np.flatnonzero(end == end.max())
             i = int(tied[0])
             if len(tied) > 1:
-                along, _ = path_clearance(tb.cloud_paths[tied], state, escape_from)
+                along, _ = path_clearance(sl.paths[tied], pose, escape_from)
                 i = int(tied[int(np.argmax(along))])
-            pred = self._world(state, *tb.cloud_points[i].tolist())
-            return Decision(tb.cloud_controls[i], tb.segment_s, pred, math.inf, i, status,
+            pred = self._world(state, sl.full_paths[i, -1])
+            return Decision(self._controls[i], seg, pred, math.inf, self._order_list[i], status,
                             (time.perf_counter_ns() - t0) / 1e3, 0,
                             f"{message}; flying the path that ends clearest ({end[i]:.3g} m)")
         fp = tb.fallback_point
-        pred = self._world(state, fp[0], fp[1], fp[2]) if state is not None else self._nan3.copy()
-        return Decision(tb.fallback_controls.copy(), tb.segment_s, pred, math.inf, -1,
+        pred = self._world(state, fp) if state is not None and len(fp) == len(state) else self._nan.copy()
+        return Decision(tb.fallback_controls.copy(), seg, pred, math.inf, -1,
                         status, (time.perf_counter_ns() - t0) / 1e3, 0, message)
 
-    _pose = staticmethod(as_pose)
+    def _pose(self, state):
+        """(x, y, ψ) of a parsed full state."""
+        ix, iy, ipsi = self._pose_axes
+        return state[ix], state[iy], state[ipsi]
 
     def compiled_obstacles_world(self, target):
         """The obstacles compiled into V (target frame), placed in the world for ``target``."""
@@ -192,28 +313,35 @@ class Controller:
         """Masks for the obstacles ``obs`` (k, 3), world frame, nearest first until
         ``deadline_ns``: None when none is in reach (the step runs unmasked), else
         (blocked, hit, clearance, done, in_reach) — see :meth:`PathMask.mask`; the arrays are
-        in the controller's (coarse-to-fine) cloud order."""
+        in the controller's (coarse-to-fine) cloud order. ``s`` is the pose (x, y, ψ)."""
         near = self._pathmask.in_reach(s, obs, margin)
         if not near:
             return None
         blocked, hit, clearance, done = self._pathmask.mask(near, margin, deadline_ns)
         return blocked, hit, clearance, done, len(near)
 
-    def _least_bad(self, t0, s, clearance, status=Status.ALL_BLOCKED, message=None):
+    def _least_bad(self, t0, s, state, clearance, status=Status.ALL_BLOCKED, message=None):
         """Every path enters an obstacle: fly the one that stays clearest, ties broken by the
         clearance of its end point (documented fallback)."""
         along, end = clearance()
         i = int(np.lexsort((-end, -along))[0])
-        pred = self._world(s, *self._paths[i, -1].tolist())
-        return Decision(self._controls[i], self.tables.segment_s, pred, math.inf, int(self._order[i]), status,
-                        (time.perf_counter_ns() - t0) / 1e3, self._n,
+        pred = self._world(state, self._slice.full_paths[i, -1])
+        return Decision(self._controls[i], self._segment_s, pred, math.inf, int(self._order[i]), status,
+                        (time.perf_counter_ns() - t0) / 1e3, self._N,
                         message or f"every cloud path enters an obstacle; flying the clearest ({along[i]:.2f} m)",
-                        duration_s=self.tables.delta_s)
+                        duration_s=self._delta_s)
 
     relative_pose = staticmethod(relative_pose)
 
     def _in_table(self, e):
         return self._grid_bounds.contains(e)
+
+    def _query(self, s, e):
+        """The grid point of a full state ``s`` with relative pose ``e``: e on the pose axes,
+        the state's own values on the velocity axes."""
+        ix, iy, ipsi = self._pose_axes
+        rel = {ix: e[0], iy: e[1], ipsi: e[2]}
+        return tuple(rel[a] if a in rel else s[a] for a in self._grid_axes)
 
     def value(self, state: PoseLike, target: PoseLike, time_to_go_s: float | None = None) -> float:
         """Interpolated V at ``state`` for ``target`` (NaN if invalid or outside the table; never raises).
@@ -222,71 +350,120 @@ class Controller:
         of Δ; default: the full horizon T); otherwise it must be None.
         """
         try:                      # never raises: NaN for anything it cannot answer
-            s, t = self._pose(state), self._pose(target)
+            s, t = parse_vector(state, self._n)[0], parse_pose(target)[0]
             if s is None or t is None:
                 return math.nan
-            e = self.relative_pose(s, t)
+            e = self._query(s, self.relative_pose(self._pose(s), t))
             if not self._in_table(e):
                 return math.nan
             table = self._Vp
-            tb = self.tables
-            if tb.V_T is not None:
-                j = len(tb.times_s) - 1 if time_to_go_s is None else int(np.argmin(np.abs(tb.times_s - time_to_go_s)))
-                if time_to_go_s is not None and abs(tb.times_s[j] - time_to_go_s) > 1e-9:
+            vv = self._value
+            if vv.V_T is not None:
+                times = np.asarray(vv.times_s)
+                j = len(times) - 1 if time_to_go_s is None else int(np.argmin(np.abs(times - time_to_go_s)))
+                if time_to_go_s is not None and abs(times[j] - time_to_go_s) > 1e-9:
                     return math.nan
                 table = self._VTp[j]
             elif time_to_go_s is not None:
                 return math.nan
-            return float(self._interp(table, np.array(e, dtype=float).reshape(3, 1))[0])
+            return float(self._interp(table, np.array(e, dtype=float).reshape(-1, 1))[0])
         except Exception:
             return math.nan
 
+    def _select(self, s):
+        """Choose the slice(s) for the sampled state ``s``: the nearest slice's paths for the
+        geometry, the evaluator's points (nearest, or the blend). Returns a message or ""."""
+        if len(self._slices) == 1:
+            return ""
+        v = [s[a] for a in self._vel_axes]
+        near, clamped = self._selector.select(v)
+        self._use(self._slices[near])
+        if self._blend:
+            cell = self._selector.cell(v)
+            w = self._wbuf
+            w[0] = self._selector.weights
+            np.matmul(w, self._stack_pts[cell], out=self._full_pts.reshape(1, -1))
+            np.matmul(w, self._stack_cost[cell], out=self._full_cost.reshape(1, -1))
+            self._loaded = -1
+        elif self._loaded != near:
+            np.copyto(self._full_pts, self._gpts[near])
+            np.copyto(self._full_cost, self._gcost[near])
+            self._loaded = near
+        self._parts_loaded = None
+        if clamped:
+            return "body velocities outside the cloud's slice grid: the nearest slice at its edge is used"
+        return ""
+
+    def _sync_parts(self):
+        """Copy the evaluator's current points into the chunked evaluator (rarely needed)."""
+        if self._parts_loaded is None or len(self._slices) > 1 and self._parts_loaded != self._loaded:
+            self._parts.load(self._full_pts, self._full_cost)
+            self._parts_loaded = self._loaded
+
     # ------------------------------------------------------------------ the step
-    def step(self, state: PoseLike, target: PoseLike, obstacles: ObstaclesLike = ()) -> Decision:
-        """One AS-MPC decision for ``state`` = (x, y, θ) towards ``target`` = (x, y, θ) [m, rad].
+    def step(self, state: PoseLike, target: PoseLike, obstacles: ObstaclesLike = (), current=None) -> Decision:
+        """One AS-MPC decision for the full ``state`` (n values: x, y, ψ and the model's body
+        velocities) towards ``target`` = (x, y, ψ) [m, rad].
 
         ``obstacles``: None or any iterable of circles (x, y, radius) [m] in the world frame,
-        known now. What is accepted is defined in :mod:`asmpc.online.inputs`; anything else
-        gets INVALID_STATE / INVALID_TARGET / INVALID_OBSTACLES. Never raises (an Exception
-        inside gives INTERNAL_ERROR; KeyboardInterrupt / SystemExit pass through).
+        known now. ``current``: None or the current estimate (c_x, c_y) in the world frame
+        [m/s], |c| <= ``MAX_CURRENT_MPS``. What is accepted is defined in
+        :mod:`asmpc.online.inputs`; anything else gets INVALID_STATE / INVALID_TARGET /
+        INVALID_OBSTACLES / INVALID_CURRENT. Never raises (an Exception inside gives
+        INTERNAL_ERROR; KeyboardInterrupt / SystemExit pass through).
         """
         t0 = time.perf_counter_ns()
         try:
-            return self._step(t0, state, target, obstacles)
+            return self._step(t0, state, target, obstacles, current)
         except Exception as exc:   # the control loop must never see an exception
-            try:                   # nothing here may raise either: parse_pose never does
+            try:                   # nothing here may raise either: parse_vector never does
                 try:
                     msg = f"{type(exc).__name__}: {exc}"[:300]
                 except Exception:  # an exception whose __str__ raises
                     msg = type(exc).__name__
                 try:
-                    return self._fallback(Status.INTERNAL_ERROR, t0, parse_pose(state)[0], msg)
+                    return self._fallback(Status.INTERNAL_ERROR, t0, parse_vector(state, self._n)[0], msg)
                 except Exception:  # the prediction failed too: the fallback without one
                     return self._fallback(Status.INTERNAL_ERROR, t0, None, msg)
             except Exception:      # even the artifact's fallback cannot be read: no control
-                return Decision(np.zeros((0, 2)), math.nan, np.full(3, math.nan), math.inf, -1,
+                return Decision(np.zeros((0, len(self._controls[0][0]) if len(self._controls) else 0)), math.nan,
+                                np.full(self._n, math.nan), math.inf, -1,
                                 Status.INTERNAL_ERROR, (time.perf_counter_ns() - t0) / 1e3, 0,
                                 "internal error; the fallback could not be built either")
 
-    def _step(self, t0, state, target, obstacles):
+    def _step(self, t0, state, target, obstacles, current):
         # the CPU clock is read only when something may be cut (obstacles, entries, a tight
         # budget): the obstacle-free step far from the target never needs it
         c0 = None if obstacles is None or (type(obstacles) in (list, tuple) and not obstacles) else work_ns()
-        s, why = parse_pose(state)              # asmpc/online/inputs.py: never raises
+        n = self._n
+        full, why = parse_vector(state, n)       # asmpc/online/inputs.py: never raises
         if why is not None:
+            names = ", ".join(self._t_names) if len(self._t_names) == n else f"{n} state values"
             return self._fallback(Status.INVALID_STATE, t0, None,
-                                  f"state must be 3 real finite numbers (x, y, heading): {why}")
+                                  f"state must be {n} real finite numbers ({names}): {why}")
+        s = full if n == 3 else self._pose(full)
         t, why = parse_pose(target)
         if why is not None:
-            return self._fallback(Status.INVALID_TARGET, t0, s,
+            return self._fallback(Status.INVALID_TARGET, t0, full,
                                   f"target must be 3 real finite numbers (x, y, heading): {why}")
+        cx = cy = 0.0
+        if current is not None:
+            c, why = parse_vector(current, 2)
+            if why is None and math.hypot(c[0], c[1]) > self.MAX_CURRENT_MPS:
+                why = f"speed {math.hypot(c[0], c[1]):.3g} m/s above {self.MAX_CURRENT_MPS:g} m/s"
+            if why is not None:
+                return self._fallback(Status.INVALID_CURRENT, t0, full,
+                                      f"current must be 2 real finite numbers (c_x, c_y) [m/s]: {why}")
+            cx, cy = c
+        drifting = cx != 0.0 or cy != 0.0
         # None or float64 (k, 3). Every obstacle is read, whatever the budget: one left unread
         # could be the one ahead (a list of 10,000 costs milliseconds; an array microseconds)
         obs, why = parse_obstacles(obstacles)
         if why is not None:
-            return self._fallback(Status.INVALID_OBSTACLES, t0, s,
+            return self._fallback(Status.INVALID_OBSTACLES, t0, full,
                                   f"obstacles must be an iterable of (x, y, radius >= 0) triples of real "
                                   f"finite numbers: {why}")
+        notes = self._select(full) if len(self._slices) > 1 else ""
         if obs is not None:
             # far centres dropped or made local (nothing below can overflow); inside = contains s
             reach = self._reach + self.obstacle_margin_m + 1.0
@@ -294,7 +471,7 @@ class Controller:
             if inside:
                 i, d, r = inside[0]
                 near = [o for o in obs.tolist() if math.hypot(o[0] - s[0], o[1] - s[1]) - o[2] <= reach]
-                return self._fallback(Status.INSIDE_OBSTACLE, t0, s,
+                return self._fallback(Status.INSIDE_OBSTACLE, t0, full,
                                       f"the vehicle is inside obstacle {i} ({r - d:.3g} m from its edge)",
                                       escape_from=near)
         budget_ns = self.budget_us * 1e3
@@ -303,18 +480,30 @@ class Controller:
             # compiled obstacles move with the target; paths through them are masked too
             world = np.asarray(self.compiled_obstacles_world(t), float).reshape(-1, 3)
             obs = world if obs is None else np.vstack([obs, world])
+        if drifting and obs is not None:
+            # any path sample drifts by at most |c| Δ: masking against the inflated circles is conservative
+            obs = obs.copy()
+            obs[:, 2] += math.hypot(cx, cy) * self._delta_s
         ex, ey, eth = self.relative_pose(s, t)
-        if not self._in_table((ex, ey, eth)):
-            return self._fallback(Status.OUT_OF_TABLE, t0, s,
+        q = (ex, ey, eth) if n == 3 else self._query(full, (ex, ey, eth))
+        if not self._in_table(q):
+            return self._fallback(Status.OUT_OF_TABLE, t0, full,
                                   f"pose relative to target ({ex:.2f}, {ey:.2f}) m is outside the value grid")
         # cloud in the target frame, directly in grid units: g = (e - lower) * inv_spacing
         phi = s[2] - t[2]
-        kx, ky, kt = self._inv
+        gx, gy, gp = self._gx, self._gy, self._gpsi
+        kx, ky, kt = self._inv[gx], self._inv[gy], self._inv[gp]
         c, sn = math.cos(phi), math.sin(phi)
+        if drifting:                     # the end points drift by c Δ (world) = R(-ψ_t) c Δ (target frame)
+            ct, st = math.cos(t[2]), math.sin(t[2])
+            D = self._delta_s
+            ex_d, ey_d = ex + (ct * cx + st * cy) * D, ey + (-st * cx + ct * cy) * D
+        else:
+            ex_d, ey_d = ex, ey
         A = self._map
-        A[0, 0], A[0, 1], A[0, 3] = c * kx, -sn * kx, (ex - self._lo[0]) * kx
-        A[1, 0], A[1, 1], A[1, 3] = sn * ky, c * ky, (ey - self._lo[1]) * ky
-        A[2, 3] = (eth - self._lo[2]) * kt
+        A[gx, gx], A[gx, gy], A[gx, -1] = c * kx, -sn * kx, (ex_d - self._lo[gx]) * kx
+        A[gy, gx], A[gy, gy], A[gy, -1] = sn * ky, c * ky, (ey_d - self._lo[gy]) * ky
+        A[gp, -1] = (eth - self._lo[gp]) * kt
         # the target in the body frame (b = R(-θ)(p_t - p))
         cb, sb = math.cos(s[2]), math.sin(s[2])
         tx = cb * (t[0] - s[0]) + sb * (t[1] - s[1])
@@ -324,10 +513,10 @@ class Controller:
         near_target = inside_target = False
         if self._entry_on and tx * tx + ty * ty <= self._entry_r2:     # the target within reach
             inside_target = math.hypot(ex, ey) <= self._entry.tol_p and abs(eth) <= self._entry.tol_h
-            near_target = not inside_target
+            near_target = not inside_target and not drifting
         if obs is None and not near_target:
-            fast = self._fast(t0, s, budget_ns, inside_target)   # no obstacle, no entry: the common step
-            if fast is not None:
+            fast = self._fast(t0, full, budget_ns, inside_target, (cx, cy) if drifting else None, notes)
+            if fast is not None:   # no obstacle, no entry: the common step
                 return fast
         if c0 is None:                                  # CPU clock at the step's start, estimated
             c0 = work_ns() - (time.perf_counter_ns() - t0)
@@ -354,13 +543,22 @@ class Controller:
                         blocked, kept = hit, 0.0
                 if blocked.all():
                     if cut:
-                        return self._least_bad(t0, s, clearance, Status.BUDGET_EXCEEDED,
+                        return self._least_bad(t0, s, full, clearance, Status.BUDGET_EXCEEDED,
                                                f"budget {self.budget_us:g} us: {cut[0]}; every masked path "
                                                "enters an obstacle; flying the clearest")
-                    return self._least_bad(t0, s, clearance)
+                    return self._least_bad(t0, s, full, clearance)
         penalty = None
         if self.detours and online is not None and len(online) and self._detour.cost_per_m > 0:
-            penalty = self._detours(s, online, margin, tx, ty, deadline, cut)
+            if drifting:         # detours are scored from the drifted end points: move the rest instead
+                D = self._delta_s
+                dbx, dby = (cb * cx + sb * cy) * D, (-sb * cx + cb * cy) * D
+                wdx, wdy = cx * D, cy * D
+                online_d = online.copy()
+                online_d[:, 0] -= wdx
+                online_d[:, 1] -= wdy
+                penalty = self._detours(s, online_d, margin, tx - dbx, ty - dby, deadline, cut)
+            else:
+                penalty = self._detours(s, online, margin, tx, ty, deadline, cut)
         # finishing inside the horizon: paths that enter the target set part-way
         entries = None
         if near_target:
@@ -379,13 +577,14 @@ class Controller:
                 if costs[e] <= best_j:
                     best_j, best_i, best_k = float(costs[e]), int(paths[e]), int(ks[e])
         if best_i < 0 or not math.isfinite(best_j):
-            return self._fallback(Status.UNREACHABLE, t0, s, "no cloud point has a finite value")
-        if best_k is None and best_j - self._cost[best_i] - (0.0 if penalty is None else penalty[best_i]) >= self._v_max:
-            return self._fallback(Status.UNREACHABLE, t0, s, "no cloud point can reach the target (V = v_max)")
+            return self._fallback(Status.UNREACHABLE, t0, full, "no cloud point has a finite value")
+        if best_k is None and best_j - self._full_cost[best_i] - (0.0 if penalty is None else penalty[best_i]) >= self._v_max:
+            return self._fallback(Status.UNREACHABLE, t0, full, "no cloud point can reach the target (V = v_max)")
         k = self._replan_k if best_k is None else min(best_k, self._replan_k)
         duration = k * self._sample_s
-        segs = min(len(self._controls[best_i]), int(math.ceil(duration / self.tables.segment_s - 1e-9)))
-        pred = self._world(s, *self._paths[best_i, k].tolist())
+        segs = min(len(self._controls[best_i]), int(math.ceil(duration / self._segment_s - 1e-9)))
+        drift = (cx * duration, cy * duration) if drifting else None
+        pred = self._world(full, self._slice.full_paths[best_i, k], drift)
         elapsed = (time.perf_counter_ns() - t0) / 1e3
         if elapsed > self.budget_us and not cut:
             cut.append(f"step took {elapsed:.0f} us")
@@ -393,11 +592,11 @@ class Controller:
         msg = "; ".join(([f"budget {self.budget_us:g} us: " + ", ".join(cut)] if cut else []) +
                         ([f"clearance margin {margin} m relaxed to {kept:g} m: no path kept it"] if relaxed else []) +
                         ([f"enters the target after {duration:.2f} s"] if best_k is not None and best_k == k else []) +
-                        ([_INSIDE] if inside_target else []))
-        return Decision(self._controls[best_i][:segs], self.tables.segment_s, pred, best_j, self._order_list[best_i],
+                        ([_INSIDE] if inside_target else []) + ([notes] if notes else []))
+        return Decision(self._controls[best_i][:segs], self._segment_s, pred, best_j, self._order_list[best_i],
                         status, elapsed, evaluated, msg, duration_s=duration, margin_relaxed=relaxed)
 
-    def _fast(self, t0, s, budget_ns, inside_target=False):
+    def _fast(self, t0, s, budget_ns, inside_target=False, current=None, notes=""):
         """The obstacle-free step far from the target: one pass over the cloud, nothing else.
         None when the budget does not cover 1.5 passes (the general path chunks it)."""
         start = time.perf_counter_ns()
@@ -412,18 +611,24 @@ class Controller:
         self._full_ns = running_estimate(self._full_ns, end - start, 0.1)
         if not math.isfinite(best_j):
             return self._fallback(Status.UNREACHABLE, t0, s, "no cloud point has a finite value")
-        if best_j - self._cost[i] >= self._v_max:
+        if best_j - self._full_cost[i] >= self._v_max:
             return self._fallback(Status.UNREACHABLE, t0, s, "no cloud point can reach the target (V = v_max)")
         k = self._replan_k
         ctl = self._controls[i] if k == self._n_samples else self._controls[i][:self._replan_segs]
-        pred = self._world(s, *self._pred_list[i])
+        dur = k * self._sample_s
+        pred = self._world(s, self._pred_list[i],
+                           None if current is None else (current[0] * dur, current[1] * dur))
         elapsed = (time.perf_counter_ns() - t0) / 1e3
         if elapsed > self.budget_us:
-            return Decision(ctl, self.tables.segment_s, pred, best_j, self._order_list[i], Status.BUDGET_EXCEEDED,
-                            elapsed, self._n, f"budget {self.budget_us:g} us: step took {elapsed:.0f} us",
-                            duration_s=k * self._sample_s)
-        return Decision(ctl, self.tables.segment_s, pred, best_j, self._order_list[i], Status.OK, elapsed,
-                        self._n, _INSIDE if inside_target else "", duration_s=k * self._sample_s)
+            return Decision(ctl, self._segment_s, pred, best_j, self._order_list[i], Status.BUDGET_EXCEEDED,
+                            elapsed, self._N, "; ".join([f"budget {self.budget_us:g} us: step took {elapsed:.0f} us"]
+                                                        + ([notes] if notes else [])),
+                            duration_s=dur)
+        msg = _INSIDE if inside_target else ""
+        if notes:
+            msg = f"{msg}; {notes}" if msg else notes
+        return Decision(ctl, self._segment_s, pred, best_j, self._order_list[i], Status.OK, elapsed,
+                        self._N, msg, duration_s=dur)
 
     def _detours(self, s, online, margin, tx, ty, deadline, cut):
         """Detour and barrier costs (N,) of the on-line obstacles that can matter (a disk of
@@ -460,15 +665,16 @@ class Controller:
         else chunk by chunk while each chunk's measured time fits. Returns (J, index, points)."""
         now = work_ns()
         if now + 1.5 * self._full_ns <= deadline:
-            parts = [(self._full, 0, (0, self._n))]
+            parts = [(self._full, 0, (0, self._N))]
         else:
+            self._sync_parts()
             parts = [(self._parts, k, b) for k, b in enumerate(self._parts.bounds)]
         best_j, best_i, evaluated = math.inf, -1, 0
         values = None
         for cv, chunk, (lo, hi) in parts:
             start = work_ns()
             if evaluated and start + self._chunk_ns > deadline:
-                cut.append(f"{evaluated} of {self._n} points evaluated")
+                cut.append(f"{evaluated} of {self._N} points evaluated")
                 break
             if cv is not values:
                 cv.set_map(self._map)

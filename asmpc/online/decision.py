@@ -14,9 +14,10 @@ class Status(str, enum.Enum):
     OK = "ok"                              # best cloud point chosen, within the budget
     BUDGET_EXCEEDED = "budget_exceeded"    # budget ran out: best of the points / obstacles processed so far
     MARGIN_RELAXED = "margin_relaxed"      # no path kept the clearance margin: best path clear of the radii
-    INVALID_STATE = "invalid_state"        # state is not 3 real finite numbers (see online/inputs.py)
+    INVALID_STATE = "invalid_state"        # state is not n real finite numbers (see online/inputs.py)
     INVALID_TARGET = "invalid_target"      # target is not 3 real finite numbers
     INVALID_OBSTACLES = "invalid_obstacles"  # obstacles not an iterable of finite (x, y, r >= 0) triples
+    INVALID_CURRENT = "invalid_current"    # current estimate not 2 finite numbers within Controller.MAX_CURRENT_MPS
     INSIDE_OBSTACLE = "inside_obstacle"    # the vehicle is inside an on-line obstacle: the escape path is flown
     OUT_OF_TABLE = "out_of_table"          # state relative to target is outside the value grid
     ALL_BLOCKED = "all_blocked"            # every cloud path enters an obstacle: the clearest is flown

@@ -63,28 +63,50 @@ def _real(e, i: int):
     return f, None
 
 
-def _parse_pose_slow(v):
+def _parse_pose_slow(v, n: int = 3):
     if isinstance(v, np.ma.MaskedArray):
         return None, "a masked array"
     if isinstance(v, np.ndarray):
         if v.dtype.kind not in _REAL_KINDS:
             return None, f"an array of dtype {v.dtype}, not of real numbers"
-        if v.shape != (3,):
-            return None, f"an array of shape {v.shape}, not (3,)"
+        if v.shape != (n,):
+            return None, f"an array of shape {v.shape}, not ({n},)"
         items = v.tolist()
     elif isinstance(v, (tuple, list)):
-        if len(v) != 3:
-            return None, f"{len(v)} element(s), not 3"
+        if len(v) != n:
+            return None, f"{len(v)} element(s), not {n}"
         items = v
     else:
-        return None, f"{_a(v)}, not a tuple, list or 1-D array of 3 numbers"
+        return None, f"{_a(v)}, not a tuple, list or 1-D array of {n} numbers"
     out = []
     for i, e in enumerate(items):
         f, why = _real(e, i)
         if why is not None:
             return None, why
         out.append(f)
-    return (out[0], out[1], out[2]), None
+    return tuple(out), None
+
+
+def parse_vector(v, n: int):
+    """``v`` as a tuple of ``n`` finite Python floats (a full vehicle state, a current):
+    ``(values, None)`` or ``(None, reason)``, with the rules of :func:`parse_pose`. Never
+    raises. ``n == 3`` is :func:`parse_pose`."""
+    if n == 3:
+        return parse_pose(v)
+    t = type(v)
+    if t is np.ndarray and v.shape == (n,) and v.dtype.char == "d":
+        out = v.tolist()
+        if sum(e - e for e in out) == 0.0:
+            return tuple(out), None
+        return None, "not all finite"
+    if (t is tuple or t is list) and len(v) == n and all(type(e) is float for e in v):
+        if sum(e - e for e in v) == 0.0:
+            return tuple(v), None
+        return None, "not all finite"
+    try:
+        return _parse_pose_slow(v, n)
+    except Exception as exc:        # e.g. a number whose __float__ raises
+        return None, f"unreadable ({_kind(exc)})"
 
 
 def parse_pose(v):
