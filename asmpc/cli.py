@@ -171,7 +171,9 @@ def _step_table(result, tables) -> str:
                    "($ASMPC_CACHE_DIR or ~/.cache/asmpc, keyed by the config's SHA-256) and reuse it.")
 @click.option("--json", "as_json", is_flag=True, help="Print the mission result as one JSON object on stdout.")
 @click.option("--plot", type=click.Path(dir_okay=False), default=None,
-              help="Write a PNG: trajectory, cloud at each step, chosen points, target, obstacles.")
+              help="Write a PNG: trajectory with waypoints (tolerance circles), legs, current arrows, the cloud "
+                   "at each step, chosen points and obstacles; beside it velocities and actuator commands and "
+                   "positions against their limits over time.")
 @click.option("--log", "log_path", type=click.Path(dir_okay=False), default=None,
               help="Write a CSV, one row per simulation sample: t, states, applied controls, step.")
 @click.option("--table", "show_table", is_flag=True,
@@ -209,9 +211,11 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
     try:
         cfg = load_vehicle_config(config)
         n = len(cfg.model.state_names)
-        sc = load_scenario_config(scenario, n, segment_s=cfg.horizon.segment_s)
+        sc = load_scenario_config(scenario, n, segment_s=cfg.horizon.segment_s,
+                                  n_controls=len(cfg.model.control_names))
     except ConfigError as e:
         _fail(str(e))
+    _check_plant(sc, cfg.model, scenario)
     if budget_us is not None and not (budget_us > 0 and budget_us < float("inf")):
         _fail(f"--budget-us {budget_us}: expected a positive, finite number of microseconds")
     if not (max_wall_s > 0 and max_wall_s < float("inf")):
@@ -274,7 +278,8 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
     if problems:
         _fail(f"{scenario}: {problems[0]} (obstacles are world-frame circles; start outside every obstacle "
               f"and its clearance margin runtime.obstacle_margin_m = {ctl.obstacle_margin_m} m, target clear)")
-    e0 = ctl.relative_pose(sc.start, sc.target)
+    from asmpc.sim.engine import first_target
+    e0 = ctl.relative_pose(sc.start, first_target(sc, getattr(ctl, "position_range_m", None), cfg.model))
     g = tables.grid
     outside = [f"{tables.state_names[i]} = {e0[i]:.2f} not in [{g.lower[i]}, {g.upper[i]}]"
                for i in range(g.ndim) if not g.periodic[i] and not g.lower[i] <= e0[i] <= g.upper[i]]
@@ -291,22 +296,9 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
                 _fail(f"cannot write {path}: {e.strerror or e}")
     res = run_mission(ctl, cfg.model, cfg.cost, sc, max_wall_s=max_wall_s)
     import numpy as np
-    us = res.step_us
-    pct = (lambda q: float(np.percentile(us, q))) if len(us) else (lambda q: None)
-    out = {
-        "reached": res.reached, "final_position_error_m": res.final_position_error_m,
-        "final_heading_error_rad": res.final_heading_error_rad, "steps": res.steps,
-        "sim_time_s": res.sim_time_s, "realized_cost": res.realized_cost, "predicted_cost": res.predicted_cost,
-        "cost_ratio": res.realized_cost / res.predicted_cost if res.predicted_cost else None,
-        "collisions": res.collisions,
-        "min_clearance_m": res.min_clearance_m if np.isfinite(res.min_clearance_m) else None,
-        "step_us": {"p50": pct(50), "p99": pct(99), "max": float(us.max()) if len(us) else None},
-        "budget_us": res.budget_us, "overruns": res.overruns, "statuses": res.statuses,
-        "tables": {"path": str(tables_path), "sha256": tables.sha256, "config_matches": config_matches},
-        "scenario": sc.name,
-        "stop_reason": getattr(res, "stop_reason", "") or None,
-        "margin_relaxed_steps": res.margin_relaxed_steps,
-    }
+    out = res.to_json_dict()
+    out["tables"] = {"path": str(tables_path), "sha256": tables.sha256, "config_matches": config_matches}
+    out["scenario"] = sc.name
     if log_path:
         Path(log_path).parent.mkdir(parents=True, exist_ok=True)
         cols = list(res.log)
@@ -327,7 +319,8 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
             click.echo(_step_table(res, tables))
         verdict = ("REACHED" if not res.collisions else f"REACHED after {res.collisions} collision(s): FAILED") \
             if res.reached else "NOT reached"
-        click.echo(f"mission {sc.name!r}: {verdict} after {res.steps} steps, {res.sim_time_s:.2f} s")
+        click.echo(f"mission {sc.name!r}: {verdict} after {res.steps} steps, {res.sim_time_s:.2f} s" +
+                   (f"; waypoints {res.waypoints_reached}/{res.n_waypoints}" if res.n_waypoints > 1 else ""))
         click.echo(f"  final error {res.final_position_error_m:.3f} m, {res.final_heading_error_rad:.3f} rad; "
                    f"collisions {res.collisions}" +
                    (f"; min clearance {res.min_clearance_m:.3f} m, margin relaxed on {res.margin_relaxed_steps} "
@@ -337,10 +330,25 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
         click.echo(f"  step µs p50 {_fmt(out['step_us']['p50'], '.0f')}, p99 {_fmt(out['step_us']['p99'], '.0f')}, "
                    f"max {_fmt(out['step_us']['max'], '.0f')} (budget {res.budget_us:g}, overruns {res.overruns}); "
                    f"statuses {res.statuses}")
+        xt = out["cross_track_m"]
+        click.echo(f"  actuators: saturated on {res.saturated_samples}/{res.samples} samples (clamped "
+                   f"{res.clamped_samples}), limit violations {res.limit_violations}; cross-track m p50 "
+                   f"{_fmt(xt['p50'], '.3f')}, p95 {_fmt(xt['p95'], '.3f')}, max {_fmt(xt['max'], '.3f')}; "
+                   f"leg time ratio p50 {_fmt(out['leg_time_ratio_p50'], '.3f')}")
         click.echo(f"  tables {tables_path} ({tables.sha256[:12]}…)")
     if out["stop_reason"]:
         click.echo(f"stopped: {out['stop_reason']} (--max-wall-s)", err=True)
     sys.exit(0 if res.reached and not res.collisions else 1)     # as a campaign counts a run
+
+
+def _check_plant(sc, model, scenario):
+    """The scenario's [plant] limits and lags against the model (exit 2 naming the key)."""
+    from asmpc.sim.plant import plant_lags, plant_limits
+    try:
+        plant_limits(model, sc.plant)
+        plant_lags(model, sc.plant)
+    except ValueError as e:
+        _fail(f"{scenario}: {e}")
 
 
 def _has_campaign(scenario) -> bool:

@@ -817,6 +817,52 @@ class NoiseConfig:
 
 
 @dataclass(frozen=True)
+class Waypoint:
+    """A waypoint of ``[[mission.waypoints]]``: position (x, y) [m]; ``heading_rad`` None = the
+    direction of the leg that ends here; reached when within ``tolerance_m`` and
+    ``heading_tolerance_rad`` (π: any heading)."""
+    x: float
+    y: float
+    tolerance_m: float
+    heading_rad: float | None = None
+    heading_tolerance_rad: float = math.pi
+
+
+@dataclass(frozen=True)
+class CurrentConfig:
+    """The ``[current]`` table: an ocean-current field (world frame; ``direction_rad`` is the
+    direction the water flows TO, counter-clockwise from the x axis). See asmpc.sim.currents."""
+    kind: str = "none"                  # "none" | "constant" | "gauss_markov"
+    speed_mps: float = 0.0              # constant speed, or the Gauss-Markov process's mean
+    direction_rad: float = 0.0          # constant direction, or its process's mean
+    mu_per_s: float = 0.0               # speed: dV = -mu (V - speed_mps) dt + sigma dW
+    sigma: float = 0.0                  # [m/s/sqrt(s)]
+    speed_min_mps: float = 0.0
+    speed_max_mps: float = math.inf
+    direction_mu_per_s: float = 0.0
+    direction_sigma: float = 0.0        # [rad/sqrt(s)]
+    direction_min_rad: float = -math.inf
+    direction_max_rad: float = math.inf
+    shear_axis: str = "none"            # "none" | "x" | "y": speed grows linearly with that coordinate
+    shear_per_s: float = 0.0            # d(speed)/d(coordinate) [(m/s)/m]
+    shear_origin_m: float = 0.0         # coordinate where the shear adds nothing
+    seed: int = 0
+    estimate: str = "true"              # what the controller is told: "none" | "true" | "mean"
+    estimate_std_mps: float = 0.0       # white noise on each component of a "true" estimate
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """The ``[plant]`` table: actuator limits and first-order lag of the simulated vehicle."""
+    lag: bool = True                                   # apply the model's actuator_lag_s()
+    lag_s: tuple[float | None, ...] | None = None      # per control, overrides the model (0 = none)
+    actuator_limits_scale: float = 1.0                 # limits = centre ± scale · half-range of the bounds
+    control_lower: tuple[float, ...] | None = None     # explicit limits (within the model's bounds)
+    control_upper: tuple[float, ...] | None = None
+    actuator_start: tuple[float, ...] | None = None    # initial actuator positions; None = the first command
+
+
+@dataclass(frozen=True)
 class ScenarioConfig:
     source: str
     start: tuple[float, ...]
@@ -828,14 +874,126 @@ class ScenarioConfig:
     obstacles: tuple[Obstacle, ...] = ()
     noise: NoiseConfig | None = None
     name: str = ""
+    #: () = the single waypoint ``target`` with the mission's tolerances
+    waypoints: tuple[Waypoint, ...] = ()
+    nominal_speed_mps: float | None = None
+    current: CurrentConfig | None = None
+    plant: PlantConfig = PlantConfig()
+
+
+_CURRENT_KINDS = ("none", "constant", "gauss_markov")
+_ESTIMATES = ("none", "true", "mean")
+MAX_WAYPOINTS = 10_000
+MAX_CURRENT_MPS = 20.0
+
+
+def _waypoints(s: "_Reader", raw, tol_p, tol_h) -> tuple:
+    if not isinstance(raw, list) or not raw:
+        raise s.error("waypoints", raw, "a non-empty array of tables [[mission.waypoints]] (x, y, tolerance_m)")
+    if len(raw) > MAX_WAYPOINTS:
+        raise s.error("waypoints", f"{len(raw)} waypoints", f"at most {MAX_WAYPOINTS} waypoints")
+    out = []
+    for i, w in enumerate(raw):
+        if not isinstance(w, dict):
+            raise s.error(f"waypoints[{i}]", w, "a table with x, y, tolerance_m")
+        wr = _Reader(w, s.source, s.key(f"waypoints[{i}]."))
+        x = wr.number("x", low=-MAX_WORLD_M, high=MAX_WORLD_M, unit="m")
+        y = wr.number("y", low=-MAX_WORLD_M, high=MAX_WORLD_M, unit="m")
+        tol = wr.number("tolerance_m", _MISSING if tol_p is None else tol_p, low=0, low_open=True,
+                        high=MAX_WORLD_M, unit="m")
+        head = wr.get("heading_rad", None)
+        if head is not None:
+            head = wr.number("heading_rad", low=-4 * math.pi, high=4 * math.pi, unit="rad")
+        htol = wr.number("heading_tolerance_rad", math.pi if tol_h is None else tol_h, low=0, low_open=True,
+                         high=2 * math.pi, unit="rad")
+        wr.check_unknown()
+        out.append(Waypoint(float(x), float(y), float(tol), None if head is None else float(head), float(htol)))
+    return tuple(out)
+
+
+def _current(r: "_Reader") -> CurrentConfig:
+    c = r.table("current")
+    kind = c.string("kind", "constant", choices=_CURRENT_KINDS)
+    speed = c.number("speed_mps", 0.0, low=-MAX_CURRENT_MPS, high=MAX_CURRENT_MPS, unit="m/s")
+    direction = c.number("direction_rad", 0.0, low=-4 * math.pi, high=4 * math.pi, unit="rad")
+    gm = kind == "gauss_markov"
+    kw = {}
+    if gm:
+        kw["mu_per_s"] = c.number("mu_per_s", 0.0, low=0, high=1e3, unit="1/s")
+        kw["sigma"] = c.number("sigma", 0.0, low=0, high=MAX_CURRENT_MPS, unit="m/s/sqrt(s)")
+        kw["speed_min_mps"] = c.number("speed_min_mps", 0.0, low=-MAX_CURRENT_MPS, high=MAX_CURRENT_MPS, unit="m/s")
+        kw["speed_max_mps"] = c.number("speed_max_mps", MAX_CURRENT_MPS, low=-MAX_CURRENT_MPS, high=MAX_CURRENT_MPS,
+                                       unit="m/s")
+        if kw["speed_min_mps"] > kw["speed_max_mps"]:
+            raise c.error("speed_min_mps", kw["speed_min_mps"], f"<= current.speed_max_mps ({_fmt(kw['speed_max_mps'])})")
+        if not kw["speed_min_mps"] <= speed <= kw["speed_max_mps"]:
+            raise c.error("speed_mps", speed, "a mean speed within [current.speed_min_mps, current.speed_max_mps]")
+        kw["direction_mu_per_s"] = c.number("direction_mu_per_s", kw["mu_per_s"], low=0, high=1e3, unit="1/s")
+        kw["direction_sigma"] = c.number("direction_sigma", 0.0, low=0, high=10.0, unit="rad/sqrt(s)")
+        kw["direction_min_rad"] = c.number("direction_min_rad", -4 * math.pi, low=-4 * math.pi, high=4 * math.pi,
+                                           unit="rad")
+        kw["direction_max_rad"] = c.number("direction_max_rad", 4 * math.pi, low=-4 * math.pi, high=4 * math.pi,
+                                           unit="rad")
+        if kw["direction_min_rad"] > kw["direction_max_rad"]:
+            raise c.error("direction_min_rad", kw["direction_min_rad"],
+                          f"<= current.direction_max_rad ({_fmt(kw['direction_max_rad'])})")
+        if not kw["direction_min_rad"] <= direction <= kw["direction_max_rad"]:
+            raise c.error("direction_rad", direction,
+                          "a mean direction within [current.direction_min_rad, current.direction_max_rad]")
+    if kind != "none":
+        kw["shear_axis"] = c.string("shear_axis", "none", choices=("none", "x", "y"))
+        kw["shear_per_s"] = c.number("shear_per_s", 0.0, low=-10.0, high=10.0, unit="(m/s)/m")
+        kw["shear_origin_m"] = c.number("shear_origin_m", 0.0, low=-MAX_WORLD_M, high=MAX_WORLD_M, unit="m")
+        kw["estimate"] = c.string("estimate", "true", choices=_ESTIMATES)
+        kw["estimate_std_mps"] = c.number("estimate_std_mps", 0.0, low=0, high=MAX_CURRENT_MPS, unit="m/s")
+    kw["seed"] = c.number("seed", 0, integer=True, low=0, high=2**63 - 1)
+    c.check_unknown()
+    return CurrentConfig(kind=kind, speed_mps=float(speed), direction_rad=float(direction),
+                         **{k: (float(v) if isinstance(v, (int, float)) and k != "seed" else v) for k, v in kw.items()})
+
+
+def _plant(r: "_Reader", n_controls: int | None) -> PlantConfig:
+    p = r.table("plant")
+    lag = p.boolean("lag", True)
+    lag_s = p.get("lag_s", None)
+    if lag_s is not None:
+        if n_controls is None:
+            lag_s = p.vector("lag_s", low=0, high=MAX_TIME_S)
+        else:
+            lag_s = p.vector("lag_s", n_controls, low=0, high=MAX_TIME_S,
+                             what="a first-order time constant [s] per control, 0 = no lag")
+        lag_s = tuple(float(v) if v > 0 else None for v in lag_s)
+    scale = p.number("actuator_limits_scale", 1.0, low=0, low_open=True, high=1.0)
+    lo = p.get("control_lower", None)
+    hi = p.get("control_upper", None)
+    if (lo is None) != (hi is None):
+        missing = "control_upper" if hi is None else "control_lower"
+        raise p.error(missing, _MISSING, "given together with plant." +
+                      ("control_lower" if hi is None else "control_upper"))
+    if lo is not None:
+        if scale != 1.0:
+            raise p.error("actuator_limits_scale", scale, "1 (or no key) when plant.control_lower/upper are given")
+        lo = tuple(map(float, p.vector("control_lower", n_controls, low=-1e9, high=1e9)))
+        hi = tuple(map(float, p.vector("control_upper", n_controls, low=-1e9, high=1e9)))
+        for i, (a, b) in enumerate(zip(lo, hi)):
+            if a > b:
+                raise p.error("control_lower", list(lo), f"<= plant.control_upper on every control (control {i})")
+    start = p.get("actuator_start", None)
+    if start is not None:
+        start = tuple(map(float, p.vector("actuator_start", n_controls, low=-1e9, high=1e9)))
+    p.check_unknown()
+    return PlantConfig(lag=lag, lag_s=lag_s, actuator_limits_scale=float(scale), control_lower=lo,
+                       control_upper=hi, actuator_start=start)
 
 
 def load_scenario_config(path, n_states: int = 3, text: str | None = None, *,
-                         segment_s: float | None = None) -> ScenarioConfig:
+                         segment_s: float | None = None, n_controls: int | None = None) -> ScenarioConfig:
     """Read and validate a scenario (mission) config; raises :class:`ConfigError`.
 
     ``segment_s`` (the vehicle config's Δ / segments), when given, bounds ``mission.sim_dt_s``.
+    ``n_controls``, when given, is the length of the per-control lists of ``[plant]``.
     A top-level ``[campaign]`` table is accepted here and parsed by :mod:`asmpc.campaign`.
+    Keys: docs/config.md, "Mission".
     """
     source, text, data = _parse_toml(path, text)
     r = _Reader(data, source)
@@ -843,9 +1001,34 @@ def load_scenario_config(path, n_states: int = 3, text: str | None = None, *,
     s = r.table("mission")
     name = s.string("name", Path(source).stem)
     start = s.vector("start", n_states, low=-MAX_WORLD_M, high=MAX_WORLD_M)
-    target = s.vector("target", n_states, low=-MAX_WORLD_M, high=MAX_WORLD_M)
-    tol_p = s.number("position_tolerance_m", low=0, low_open=True, high=MAX_WORLD_M, unit="m")
-    tol_h = s.number("heading_tolerance_rad", low=0, low_open=True, high=2 * math.pi, unit="rad")
+    has_wp = "waypoints" in s.data
+    if has_wp:
+        if "target" in s.data:
+            raise s.error("target", s.data["target"], "no mission.target when [[mission.waypoints]] are given "
+                          "(the last waypoint is the target)")
+        tol_p = s.number("position_tolerance_m", None, low=0, low_open=True, high=MAX_WORLD_M, unit="m") \
+            if "position_tolerance_m" in s.data else None
+        tol_h = s.number("heading_tolerance_rad", None, low=0, low_open=True, high=2 * math.pi, unit="rad") \
+            if "heading_tolerance_rad" in s.data else None
+        waypoints = _waypoints(s, s.get("waypoints"), tol_p, tol_h)
+        last = waypoints[-1]
+        prev = waypoints[-2] if len(waypoints) > 1 else None
+        px, py = (prev.x, prev.y) if prev is not None else (start[0], start[1])
+        head = last.heading_rad if last.heading_rad is not None else math.atan2(last.y - py, last.x - px)
+        target = (last.x, last.y, head)
+        tol_p, tol_h = last.tolerance_m, last.heading_tolerance_rad
+    else:
+        waypoints = ()
+        raw_t = s.get("target")
+        if n_states > 3 and isinstance(raw_t, list) and len(raw_t) == 3:
+            target = s.vector("target", 3, low=-MAX_WORLD_M, high=MAX_WORLD_M, what="the pose [x, y, heading]")
+        else:
+            target = s.vector("target", n_states, low=-MAX_WORLD_M, high=MAX_WORLD_M)
+        tol_p = s.number("position_tolerance_m", low=0, low_open=True, high=MAX_WORLD_M, unit="m")
+        tol_h = s.number("heading_tolerance_rad", low=0, low_open=True, high=2 * math.pi, unit="rad")
+    nominal = s.get("nominal_speed_mps", None)
+    if nominal is not None:
+        nominal = float(s.number("nominal_speed_mps", low=0, low_open=True, high=100.0, unit="m/s"))
     limit = s.number("time_limit_s", low=0, low_open=True, high=MAX_TIME_S, unit="s")
     dt = s.number("sim_dt_s", 0.01, low=1e-5, high=10.0, unit="s")
     if segment_s is not None and dt > segment_s * (1 + 1e-9):
@@ -875,6 +1058,9 @@ def load_scenario_config(path, n_states: int = 3, text: str | None = None, *,
                             tuple(map(float, nz.vector("sensor_std", n_states, [0.0] * n_states, low=0, high=1e3))),
                             int(nz.number("seed", 0, integer=True, low=0, high=2**63 - 1)))
         nz.check_unknown()
+    current = _current(r) if "current" in data else None
+    plant = _plant(r, n_controls) if "plant" in data else PlantConfig()
     r.check_unknown()
     return ScenarioConfig(source, tuple(map(float, start)), tuple(map(float, target)), float(tol_p),
-                          float(tol_h), float(limit), float(dt), tuple(obstacles), noise, name)
+                          float(tol_h), float(limit), float(dt), tuple(obstacles), noise, name,
+                          waypoints=waypoints, nominal_speed_mps=nominal, current=current, plant=plant)

@@ -56,7 +56,8 @@ def fly_run(config_path, tables_path, campaign_path, seed: int, index: int, cont
     info: dict = {}
     sc, kind = make_run(camp, seed, index, ctl.obstacle_margin_m, info)
     res = run_mission(ctl, cfg.model, cfg.cost, sc, max_wall_s=max_wall_s)
-    out = result_dict(index, kind, sc, res, dubins_time_s(cfg.model, sc.start, sc.target))
+    one_leg = len(getattr(sc, "waypoints", ()) or ()) <= 1
+    out = result_dict(index, kind, sc, res, dubins_time_s(cfg.model, sc.start, sc.target) if one_leg else None)
     out.update(info)
     return out
 
@@ -95,7 +96,20 @@ def result_dict(index, kind, sc, res, dubins_s) -> dict:
         "final_heading_error_rad": float(res.final_heading_error_rad),
         "step_us": [float(x) for x in res.step_us],
         "stop_reason": getattr(res, "stop_reason", "") or None,
+        "waypoints_reached": int(getattr(res, "waypoints_reached", int(res.reached))),
+        "n_waypoints": int(getattr(res, "n_waypoints", 1)),
+        "leg_time_ratio": [None if r is None else float(r) for r in getattr(res, "leg_time_ratio", [])],
+        "cross_track_p95_m": _p95(getattr(res, "cross_track_m", ())),
+        "saturated_samples": int(getattr(res, "saturated_samples", 0)),
+        "samples": int(getattr(res, "samples", 0)),
+        "limit_violations": int(getattr(res, "limit_violations", 0)),
     }
+
+
+def _p95(a):
+    a = np.asarray(a, float)
+    a = a[np.isfinite(a)]
+    return float(np.percentile(a, 95)) if len(a) else None
 
 
 class Progress:
@@ -230,6 +244,11 @@ def summarize(records: list, budget_us: float | None = None, seed: int | None = 
             "obstacles_not_placed": sum(r.get("obstacles_requested", 0) - r.get("obstacles_placed", 0) for r in rs),
             "stopped_by_wall_clock": [r["index"] for r in rs if r.get("stop_reason")],
             "margin_relaxed_steps": sum(r["margin_relaxed_steps"] for r in rs),
+            "leg_time_ratio": {"reference": "leg length / nominal speed",
+                               **_pct([x for r in rs for x in r.get("leg_time_ratio", [])], (50, 90))},
+            "cross_track_p95_m": _pct([r.get("cross_track_p95_m") for r in rs], (50, 95)),
+            "saturated_samples": sum(r.get("saturated_samples", 0) for r in rs),
+            "limit_violations": sum(r.get("limit_violations", 0) for r in rs),
             "statuses": statuses,
             "failed": [r["index"] for r in rs if _failed(r)],
         }

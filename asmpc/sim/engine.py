@@ -1,0 +1,429 @@
+"""The simulation engine: one clock, a shared current field, a list of agents (each a plant, a
+controller and a mission of waypoints) and a message channel (for formations later,
+ROADMAP 4; today's missions fly one agent).
+
+Every tick the engine (1) lets each active agent that needs one take a decision (sample its
+state with sensor noise, give the controller its target, the obstacles and the current
+estimate), (2) advances each active agent's plant by one sample of the shared step h, (3)
+advances the current field by h and delivers the channel's messages. One agent's sample step
+is ``sim_dt_s`` adjusted so that a whole number of samples fills each control segment
+(h = segment / round(segment / sim_dt_s)); several agents must share h (checked).
+
+Waypoints (``[[mission.waypoints]]``, or the single ``mission.target``): the target switches
+when the vehicle is within the waypoint's tolerances, checked at every plant sample; a
+waypoint reached in the middle of a decision ends that decision: the controller is asked for
+a new one at that sample. A waypoint's heading defaults to the direction of its leg (from the
+previous waypoint, or the start, to it).
+
+Carrot: if the controller has ``position_range_m`` and the waypoint is farther than that from
+the vehicle, the controller is given a carrot target on the leg instead: at distance
+R = position_range_m from the vehicle, ahead of its projection onto the leg (the point of the
+leg at arc length s + sqrt(R² − e²), s the projection, e the cross-track distance, clamped to
+the waypoint); heading the leg's direction. Farther than R off the leg (e ≥ R) the carrot is
+the point at distance R towards the projection. Reaching is always checked against the
+waypoint itself.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from asmpc.numerics.se2 import wrap_angle
+from asmpc.sim.currents import CurrentField, make_field
+from asmpc.sim.plant import Plant
+from asmpc.sim.results import MissionResult, StepRecord
+
+
+def resolve_waypoints(scenario) -> list:
+    """[(x, y, heading, tolerance_m, heading_tolerance_rad)] of a scenario: its
+    ``waypoints`` (headings None -> the leg's direction), or its single ``target``."""
+    wps = getattr(scenario, "waypoints", ()) or ()
+    if not wps:
+        t = scenario.target
+        return [(float(t[0]), float(t[1]), float(t[2]), float(scenario.position_tolerance_m),
+                 float(scenario.heading_tolerance_rad))]
+    out, px, py = [], float(scenario.start[0]), float(scenario.start[1])
+    for w in wps:
+        head = w.heading_rad if w.heading_rad is not None else math.atan2(w.y - py, w.x - px)
+        out.append((float(w.x), float(w.y), float(head), float(w.tolerance_m), float(w.heading_tolerance_rad)))
+        px, py = w.x, w.y
+    return out
+
+
+def carrot_point(px, py, ax, ay, bx, by, R):
+    """The carrot for a vehicle at (px, py) on the leg (ax, ay) -> (bx, by), range R (see the
+    module docstring); None when the waypoint is within R."""
+    if math.hypot(bx - px, by - py) <= R:
+        return None
+    dx, dy = bx - ax, by - ay
+    L = math.hypot(dx, dy)
+    if L < 1e-12:
+        return None
+    ex, ey = dx / L, dy / L
+    s = (px - ax) * ex + (py - ay) * ey
+    e = abs(-(px - ax) * ey + (py - ay) * ex)
+    sc = min(max(s, 0.0), L)
+    qx, qy = ax + sc * ex, ay + sc * ey              # projection onto the leg (clamped)
+    lat = math.hypot(qx - px, qy - py)
+    if lat >= R:
+        k = R / lat
+        return px + k * (qx - px), py + k * (qy - py), math.atan2(dy, dx)
+    ahead = math.sqrt(max(R * R - e * e, 0.0))
+    sa = min(max(s, 0.0) + ahead, L)
+    return ax + sa * ex, ay + sa * ey, math.atan2(dy, dx)
+
+
+def segment_distance(px, py, ax, ay, bx, by) -> float:
+    """Distance from (px, py) to the segment (ax, ay)-(bx, by)."""
+    dx, dy = bx - ax, by - ay
+    L2 = dx * dx + dy * dy
+    s = 0.0 if L2 <= 0 else min(max(((px - ax) * dx + (py - ay) * dy) / L2, 0.0), 1.0)
+    return math.hypot(px - ax - s * dx, py - ay - s * dy)
+
+
+def nominal_speed(scenario, model) -> float | None:
+    """The scenario's ``mission.nominal_speed_mps``, else the model's kinematic reduction's
+    ``max_speed_mps``, else the model's ``max_speed_mps`` parameter; None if none."""
+    v = getattr(scenario, "nominal_speed_mps", None)
+    if v:
+        return float(v)
+    kr = getattr(model, "kinematic_reduction", None)
+    if kr is not None:
+        try:
+            v = getattr(kr(), "max_speed_mps", None)
+            if v:
+                return float(v)
+        except Exception:       # a model whose reduction cannot be formed: fall through
+            pass
+    p = getattr(model, "parameters", None)
+    p = (p() if callable(p) else p) or {}
+    v = p.get("max_speed_mps")
+    return float(v) if v else None
+
+
+def first_target(scenario, range_m=None, model=None) -> tuple:
+    """The first target the controller is given at the start (waypoint or carrot pose)."""
+    wps = resolve_waypoints(scenario)
+    sym = getattr(model, "symmetry", None)
+    ix, iy = (tuple(sym.pose_axes)[:2] if sym is not None and len(getattr(sym, "pose_axes", ())) >= 3 else (0, 1))
+    x, y = float(scenario.start[ix]), float(scenario.start[iy])
+    w = wps[0]
+    if range_m:
+        c = carrot_point(x, y, x, y, w[0], w[1], float(range_m))
+        if c is not None:
+            return c
+    return (w[0], w[1], w[2])
+
+
+class Channel:
+    """A broadcast channel on the engine's clock: a message sent during a tick is delivered
+    to every other agent's ``inbox`` at the end of that tick (no loss, no delay beyond it)."""
+
+    def __init__(self):
+        self._pending: list = []
+
+    def send(self, sender: str, t: float, payload) -> None:
+        self._pending.append((sender, t, payload))
+
+    def deliver(self, agents) -> None:
+        msgs, self._pending = self._pending, []
+        for a in agents:
+            a.inbox.extend(m for m in msgs if m[0] != a.name)
+
+
+class Agent:
+    """One vehicle: a plant, a controller and its mission (waypoints, obstacles, noise,
+    current estimate)."""
+
+    def __init__(self, name, controller, plant: Plant, scenario, *, pose_axes=(0, 1, 2), nominal_speed_mps=None):
+        self.name, self.controller, self.plant, self.sc = name, controller, plant, scenario
+        self.ix, self.iy, self.ipsi = pose_axes[:3]
+        self.inbox: list = []
+        self.waypoints = resolve_waypoints(scenario)
+        sx, sy = float(scenario.start[self.ix]), float(scenario.start[self.iy])
+        self.leg_starts = [(sx, sy)] + [(w[0], w[1]) for w in self.waypoints[:-1]]
+        self.nominal_speed_mps = nominal_speed_mps
+        self.obstacles = [(o.x, o.y, o.radius) for o in scenario.obstacles]
+        n = len(scenario.start)
+        self.n = n
+        noise = scenario.noise
+        self.rng = np.random.default_rng(noise.seed if noise else 0)
+        self.p_std = np.asarray(noise.process_std, float) if noise else np.zeros(n)
+        self.s_std = np.asarray(noise.sensor_std, float) if noise else np.zeros(n)
+        cur = getattr(scenario, "current", None)
+        self.current_kind = cur.kind if cur is not None else "none"
+        self.estimate = cur.estimate if (cur is not None and cur.kind != "none") else "none"
+        self.estimate_std = float(cur.estimate_std_mps) if cur is not None else 0.0
+        self.est_rng = np.random.default_rng([int(cur.seed) if cur is not None else 0, 1])
+        self.range_m = getattr(controller, "position_range_m", None)
+        self.state_names = tuple(plant.model.state_names)
+        self.control_names = tuple(plant.model.control_names)
+
+    # -- lifecycle ---------------------------------------------------------------------------
+    def begin(self, field: CurrentField, wall0: float, max_wall_s) -> None:
+        sc, p = self.sc, self.plant
+        start = getattr(sc.plant, "actuator_start", None) if getattr(sc, "plant", None) is not None else None
+        p.reset(sc.start, start)
+        self.field, self.wall0, self.max_wall_s = field, wall0, max_wall_s
+        self.t, self.k, self.steps, self.relaxed = 0.0, 0, 0, 0
+        self.queue: list = []            # [(command, samples left, h)]
+        self.done, self.stop_reason = False, ""
+        self.leg_t0, self.leg_times = 0.0, [None] * len(self.waypoints)
+        self.records, self.step_us, self.statuses = [], [], {}
+        self.collisions, self.inside, self.clearance = 0, False, math.inf
+        self.saturated = self.clamped = self.violations = self.samples = self.carrot_steps = 0
+        self.sat_by = np.zeros(p.m, int)
+        self.xte: list = []
+        self.pred_legs: list = []
+        self._compiled()
+        x = p.x
+        c0 = field.at(float(x[self.ix]), float(x[self.iy]))
+        self.rows = {"t": [0.0], **{nm: [x[i]] for i, nm in enumerate(self.state_names)},
+                     **{nm: [math.nan] for nm in self.control_names},
+                     **{f"{nm}_cmd": [math.nan] for nm in self.control_names},
+                     "current_x": [c0[0]], "current_y": [c0[1]], "waypoint": [0], "step": [0]}
+        self._leg_start_value()
+        self._check_waypoints()
+
+    def _compiled(self):
+        w = self.waypoints[min(self.k, len(self.waypoints) - 1)]
+        fn = getattr(self.controller, "compiled_obstacles_world", None)
+        compiled = list(fn((w[0], w[1], w[2]))) if fn is not None else []
+        self.all_obstacles = self.obstacles + compiled
+
+    def _leg_start_value(self):
+        if self.k < len(self.waypoints):
+            w = self.waypoints[self.k]
+            self.pred_legs.append(float(self.controller.value(self.plant.x, (w[0], w[1], w[2]))))
+
+    def _errors(self, k):
+        w = self.waypoints[k]
+        x = self.plant.x
+        return (math.hypot(x[self.ix] - w[0], x[self.iy] - w[1]),
+                abs(float(wrap_angle(x[self.ipsi] - w[2]))))
+
+    def _check_waypoints(self) -> bool:
+        """Advance past every waypoint reached now; True if one was."""
+        hit = False
+        while self.k < len(self.waypoints):
+            pe, he = self._errors(self.k)
+            w = self.waypoints[self.k]
+            if not (pe <= w[3] and he <= w[4]):
+                break
+            self.leg_times[self.k] = self.t - self.leg_t0
+            self.leg_t0 = self.t
+            self.k += 1
+            hit = True
+            if self.k < len(self.waypoints):
+                self._compiled()
+                self._leg_start_value()
+        if self.k >= len(self.waypoints):
+            self.done = True
+        if hit:
+            self.queue = []              # a new decision at this sample
+        return hit
+
+    @property
+    def active(self) -> bool:
+        return not self.done and self.t < self.sc.time_limit_s - 1e-9
+
+    @property
+    def needs_decision(self) -> bool:
+        return not self.queue
+
+    # -- decisions ------------------------------------------------------------------------------
+    def _target(self, x):
+        w = self.waypoints[self.k]
+        if self.range_m is not None and self.range_m > 0:
+            ax, ay = self.leg_starts[self.k]
+            c = carrot_point(float(x[self.ix]), float(x[self.iy]), ax, ay, w[0], w[1], float(self.range_m))
+            if c is not None:
+                self.carrot_steps += 1
+                return c
+        return (w[0], w[1], w[2])
+
+    def _current_estimate(self, x):
+        if self.estimate == "none":
+            return None
+        px, py = float(x[self.ix]), float(x[self.iy])
+        if self.estimate == "mean":
+            return tuple(map(float, self.field.mean_at(px, py)))
+        cx, cy = self.field.at(px, py)
+        if self.estimate_std > 0:
+            e = self.estimate_std * self.est_rng.standard_normal(2)
+            cx, cy = cx + e[0], cy + e[1]
+        return float(cx), float(cy)
+
+    def decide(self) -> None:
+        if self.max_wall_s is not None and time.monotonic() - self.wall0 > self.max_wall_s:
+            self.stop_reason = f"wall-clock limit of {self.max_wall_s:g} s reached at simulated t = {self.t:.2f} s"
+            self.done = True
+            return
+        x = self.plant.x
+        sample = x + self.s_std * self.rng.standard_normal(self.n)
+        target = self._target(x)
+        est = self._current_estimate(x)
+        if est is None:
+            d = self.controller.step(sample, target, self.obstacles)
+        else:
+            d = self.controller.step(sample, target, self.obstacles, current=est)
+        self.steps += 1
+        self.step_us.append(d.elapsed_us)
+        self.statuses[d.status.value] = self.statuses.get(d.status.value, 0) + 1
+        self.records.append(StepRecord(self.t, sample, d.index, d.value, d.predicted_state, d.status.value,
+                                       d.elapsed_us, tuple(target), est, self.k))
+        self.relaxed += int(getattr(d, "margin_relaxed", False))
+        hold = d.hold_s if hasattr(d, "hold_s") else len(d.controls) * d.segment_s
+        dt = self.sc.sim_dt_s
+        q = []
+        for j, u in enumerate(d.controls):
+            seg = min(d.segment_s, hold - j * d.segment_s)    # the last segment may be cut (entry, replan)
+            if not seg > 1e-12:
+                break
+            n_sub = max(1, int(round(seg / dt)))
+            q.append([np.asarray(u, float), n_sub, seg / n_sub])
+        if not q:        # a decision that holds nothing: keep the last command for one sample
+            last = self.plant.actuators if self.plant.actuators is not None else \
+                np.asarray(d.controls[0] if len(d.controls) else self.plant.lower, float)
+            q.append([np.asarray(last, float), 1, dt])
+        self.queue = q
+
+    # -- plant samples ------------------------------------------------------------------------
+    def next_h(self) -> float:
+        return self.queue[0][2]
+
+    def advance(self) -> None:
+        """One plant sample under the head of the queue (the field's current state)."""
+        seg = self.queue[0]
+        u, h = seg[0], seg[2]
+        p = self.plant
+        k = self.k
+        noise = self.p_std * math.sqrt(h) * self.rng.standard_normal(self.n)
+        info = p.step(u, h, self.field, noise)
+        self.t += h
+        seg[1] -= 1
+        if seg[1] <= 0:
+            self.queue.pop(0)
+        self.samples += 1
+        self.saturated += int(info.saturated)
+        self.clamped += int(bool(info.clamped.any()))
+        self.violations += int(info.violation)
+        self.sat_by += (info.at_limit | info.clamped)
+        x = p.x
+        px, py = float(x[self.ix]), float(x[self.iy])
+        ax, ay = self.leg_starts[k]
+        w = self.waypoints[k]
+        self.xte.append(segment_distance(px, py, ax, ay, w[0], w[1]))
+        rows = self.rows
+        rows["t"].append(self.t)
+        for i, nm in enumerate(self.state_names):
+            rows[nm].append(x[i])
+        a = p.actuators
+        for i, nm in enumerate(self.control_names):
+            rows[nm].append(a[i])
+            rows[f"{nm}_cmd"].append(u[i])
+        rows["step"].append(self.steps)
+        inside = False
+        for ox, oy, r in self.all_obstacles:
+            dd = math.hypot(px - ox, py - oy)
+            self.clearance = min(self.clearance, dd - r)
+            inside = inside or dd < r
+        self.collisions += int(inside and not self.inside)
+        self.inside = inside
+        self._check_waypoints()
+        rows["waypoint"].append(min(self.k, len(self.waypoints) - 1))
+
+    def after_tick(self) -> None:
+        """The current at the new position and time (the log's current columns)."""
+        x = self.plant.x
+        c = self.field.at(float(x[self.ix]), float(x[self.iy]))
+        self.rows["current_x"].append(c[0])
+        self.rows["current_y"].append(c[1])
+
+    # -- result ---------------------------------------------------------------------------------
+    def result(self) -> MissionResult:
+        k = min(self.k, len(self.waypoints) - 1)
+        pe, he = self._errors(k)
+        us = np.asarray(self.step_us, float)
+        budget = getattr(self.controller, "budget_us", math.nan)
+        legs = [math.hypot(w[0] - a[0], w[1] - a[1]) for w, a in zip(self.waypoints, self.leg_starts)]
+        pred = float(np.sum(self.pred_legs)) if self.pred_legs and len(self.pred_legs) == len(self.waypoints) \
+            else (self.pred_legs[0] if len(self.waypoints) == 1 and self.pred_legs else math.nan)
+        p = self.plant
+        return MissionResult(
+            reached=self.k >= len(self.waypoints), final_position_error_m=pe, final_heading_error_rad=he,
+            steps=self.steps, sim_time_s=self.t, realized_cost=float(p.cost), predicted_cost=pred,
+            collisions=self.collisions, min_clearance_m=self.clearance, step_us=us, budget_us=budget,
+            overruns=int(np.sum(us > budget)), statuses=self.statuses,
+            log={c: np.asarray(v, float) for c, v in self.rows.items()}, records=self.records,
+            stop_reason=self.stop_reason, margin_relaxed_steps=self.relaxed,
+            n_waypoints=len(self.waypoints), waypoints_reached=min(self.k, len(self.waypoints)),
+            waypoints=[tuple(w) for w in self.waypoints], leg_starts=list(self.leg_starts),
+            leg_times_s=list(self.leg_times), leg_lengths_m=legs, nominal_speed_mps=self.nominal_speed_mps,
+            cross_track_m=np.asarray(self.xte, float), carrot_steps=self.carrot_steps,
+            samples=self.samples, saturated_samples=self.saturated, clamped_samples=self.clamped,
+            saturated_by_control={nm: int(c) for nm, c in zip(self.control_names, self.sat_by)},
+            limit_violations=self.violations, control_lower=p.lower.tolist(), control_upper=p.upper.tolist(),
+            lag_s=list(p.lag_s), current_kind=self.current_kind, current_estimate=self.estimate)
+
+
+class Engine:
+    """One clock for ``agents`` over a shared current ``field`` and a :class:`Channel`."""
+
+    def __init__(self, agents, field: CurrentField | None = None, channel: Channel | None = None,
+                 max_wall_s: float | None = None):
+        self.agents = list(agents)
+        names = [a.name for a in self.agents]
+        if len(set(names)) != len(names):
+            raise ValueError(f"agent names must be distinct: {names}")
+        self.field = field if field is not None else CurrentField()
+        self.channel = channel if channel is not None else Channel()
+        self.max_wall_s = max_wall_s
+        self.t = 0.0
+
+    def run(self) -> list:
+        wall0 = time.monotonic()
+        for a in self.agents:
+            a.begin(self.field, wall0, self.max_wall_s)
+        while True:
+            for a in self.agents:
+                if a.active and a.needs_decision:
+                    a.decide()
+            act = [a for a in self.agents if a.active]
+            if not act:
+                break
+            hs = [a.next_h() for a in act]
+            h = hs[0]
+            if any(abs(x - h) > 1e-12 * max(1.0, h) for x in hs[1:]):
+                raise NotImplementedError(f"agents with different plant sample steps {sorted(set(hs))}: one "
+                                          "clock needs control segments that are whole multiples of one sim_dt_s")
+            for a in act:
+                a.advance()
+            self.field.advance(h)
+            self.t += h
+            for a in act:
+                a.after_tick()
+            self.channel.deliver(self.agents)
+        return [a.result() for a in self.agents]
+
+
+def make_agent(controller, model, running_cost, scenario, name="vehicle") -> Agent:
+    """The agent of a :class:`asmpc.config.ScenarioConfig`: ``model`` is the plant's model
+    (the true dynamics, with the scenario's ``[plant]`` limits and lags)."""
+    plant = Plant.from_config(model, running_cost, getattr(scenario, "plant", None))
+    sym = getattr(model, "symmetry", None)
+    axes = tuple(sym.pose_axes) if sym is not None and len(getattr(sym, "pose_axes", ())) >= 3 else (0, 1, 2)
+    return Agent(name, controller, plant, scenario, pose_axes=axes,
+                 nominal_speed_mps=nominal_speed(scenario, model))
+
+
+def run_mission(controller, model, running_cost, scenario, *, max_wall_s: float | None = None) -> MissionResult:
+    """Fly ``scenario`` (ScenarioConfig) with ``controller`` on the plant of ``model``; never
+    raises on controller trouble (fallback decisions are applied and counted in ``statuses``).
+    ``max_wall_s``: wall-clock guard, checked before each decision; past it the mission stops
+    with ``reached`` False and ``stop_reason`` saying why."""
+    agent = make_agent(controller, model, running_cost, scenario)
+    return Engine([agent], make_field(getattr(scenario, "current", None)), max_wall_s=max_wall_s).run()[0]
