@@ -1,15 +1,19 @@
 """Vehicle and reference models, each written once over an array namespace ``xp``.
 
-A model is a frozen dataclass with ``f(x, u, xp)`` (state derivative, SI units), names and
+A model is a frozen dataclass with ``f(x, u, d, xp)`` (state derivative, SI units), names and
 units of states and controls, control bounds, and its invariance (what the runtime may
-transform the stored cloud by). ``make_model(name, parameters)`` builds one from a config.
+transform the stored cloud by). Vehicles: ``lauv`` and ``lauv_dune`` (LAUV, surge + yaw,
+thesis App. C and DUNE VSIM sets), ``remus100`` (surge, sway, yaw; Prestero 2001); see
+docs/vehicles.md. ``make_model(name, parameters)`` builds one from a config.
 """
 
 from asmpc.models.base import Model, ParameterRange, QuadraticRunningCost, Symmetry
 from asmpc.models.unicycle import Unicycle
 from asmpc.models.integrators import SingleIntegrator, DoubleIntegrator
+from asmpc.models.lauv import Lauv, LauvDune
+from asmpc.models.remus100 import Remus100
 
-MODELS = {m.name: m for m in (Unicycle, SingleIntegrator, DoubleIntegrator)}
+MODELS = {m.name: m for m in (Unicycle, SingleIntegrator, DoubleIntegrator, Lauv, LauvDune, Remus100)}
 
 
 def make_model(name: str, parameters: dict) -> Model:
@@ -28,4 +32,4 @@ def make_model(name: str, parameters: dict) -> Model:
 
 
 __all__ = ["Model", "Symmetry", "ParameterRange", "QuadraticRunningCost", "Unicycle", "SingleIntegrator", "DoubleIntegrator",
-           "MODELS", "make_model"]
+           "Lauv", "LauvDune", "Remus100", "MODELS", "make_model"]
