@@ -47,6 +47,8 @@ MAX_ITERATIONS = 1_000_000          # value.max_iterations
 MAX_TIME_S = 1.0e5                  # any duration: horizons, time limits [s]
 MAX_WEIGHT = 1.0e6                  # cost weights
 MAX_WORLD_M = 1.0e7                 # |coordinate| of a pose or obstacle in a mission [m]
+MAX_SLICES = 1024                   # cloud slices: prod(cloud.slices.points)
+MAX_SLICE_POINTS = 64               # cloud.slices.points per velocity axis
 
 
 class ConfigError(ValueError):
@@ -277,6 +279,10 @@ class ValueConfig:
     constraints: object = None   # asmpc.models.constraints.Constraints (obstacles, state box) or None
     horizon_s: float | None = None   # None: V (first exit / infinite); T: time-indexed V_T tables
     allow_unconverged: bool = False  # write tables whose value iteration stopped at max_iterations
+    #: "full": the grid is over every state axis and the DP runs the vehicle model; "pose": the
+    #: grid is over the pose axes and the DP runs ``model.kinematic_reduction()``
+    state: str = "full"
+    controls: tuple[int, ...] | None = None   # Ω_ε levels of the reduced model ("pose" only)
 
 
 @dataclass(frozen=True)
@@ -291,6 +297,29 @@ class CloudConfig:
     merge_resolution: tuple[float, ...]   # ε-net cell per state axis (units of the axis)
     reference_levels: tuple[int, ...]     # denser Ω_ε for the Hausdorff estimate
     heading_scale_m: float                # metric weight of heading [m/rad] in distances
+    #: [cloud.slices]: the grid of initial velocities (one entry per velocity axis of the
+    #: model; empty for a model without velocity axes: one slice)
+    slice_lower: tuple[float, ...] = ()
+    slice_upper: tuple[float, ...] = ()
+    slice_points: tuple[int, ...] = ()
+    selection: str = "interpolate"        # how the runtime picks a cloud: "interpolate" | "nearest"
+    merge: str = "union"                  # ε-net over slices: "union" (of every slice's net) | "middle"
+
+    @property
+    def n_slices(self) -> int:
+        return int(math.prod(self.slice_points))
+
+    def slice_values(self) -> list[np.ndarray]:
+        """The slice grid's values per velocity axis (slice p is row-major over them)."""
+        return [np.linspace(lo, hi, k) for lo, hi, k in zip(self.slice_lower, self.slice_upper, self.slice_points)]
+
+    def slice_states(self) -> np.ndarray:
+        """(P, len(slice axes)) initial velocities of the slices, row-major (np.ravel_multi_index)."""
+        vals = self.slice_values()
+        if not vals:
+            return np.zeros((1, 0))
+        mesh = np.meshgrid(*vals, indexing="ij")
+        return np.stack([m.ravel() for m in mesh], axis=-1)
 
 
 @dataclass(frozen=True)
@@ -334,6 +363,49 @@ class VehicleConfig:
     backward: BackwardConfig | None = None
 
     @property
+    def velocity_axes(self) -> tuple[int, ...]:
+        """The model's velocity axes (the cloud's slice axes)."""
+        sym = getattr(self.model, "symmetry", None)
+        return tuple(sym.velocity_axes) if sym is not None else ()
+
+    @property
+    def pose_axes(self) -> tuple[int, ...]:
+        sym = getattr(self.model, "symmetry", None)
+        return tuple(sym.pose_axes) if sym is not None else ()
+
+    @property
+    def value_state_axes(self) -> tuple[int, ...]:
+        """The state indices the value grid is over: the pose axes ("pose") or all ("full")."""
+        if self.value.state == "pose":
+            return self.pose_axes
+        return tuple(range(len(self.model.state_names)))
+
+    @property
+    def dp_model(self):
+        """The model the DP runs: ``model.kinematic_reduction()`` for value.state = "pose",
+        the vehicle model for "full"."""
+        return self.model.kinematic_reduction() if self.value.state == "pose" else self.model
+
+    @property
+    def dp_cost(self) -> QuadraticRunningCost:
+        """The DP's running cost: the config's for "full"; for "pose" the time cost alone
+        (cost.time; state and control weights are the vehicle's, not the reduced model's)."""
+        if self.value.state == "pose":
+            m = self.dp_model
+            return QuadraticRunningCost(self.cost.time, (0.0,) * len(m.state_names), (0.0,) * len(m.control_names))
+        return self.cost
+
+    @property
+    def dp_levels(self) -> tuple[int, ...]:
+        return tuple(self.value.controls) if self.value.state == "pose" else tuple(self.control_levels)
+
+    def dp_control_set(self) -> np.ndarray:
+        """Ω_ε of the DP: value.controls over the reduced model's bounds ("pose"), else control_set()."""
+        if self.value.state != "pose":
+            return self.control_set()
+        return _box(self.dp_model.control_bounds(), self.value.controls)
+
+    @property
     def sha256(self) -> str:
         """SHA-256 of the raw config text (provenance; stored as /@config_sha256)."""
         return hashlib.sha256(self.text.encode()).hexdigest()
@@ -346,8 +418,9 @@ class VehicleConfig:
         v = self.value
         c = v.constraints
         f = lambda xs: [float(x) for x in xs]          # noqa: E731
+        cl = self.cloud
         return {
-            "canonical_version": 1,
+            "canonical_version": 2,
             "model": {"name": self.model.name,
                       "parameters": {k: (x if isinstance(x, int) and not isinstance(x, bool) else float(x))
                                      for k, x in sorted(self.model.parameters().items())}},
@@ -362,12 +435,17 @@ class VehicleConfig:
                       "substeps": int(v.substeps), "max_iterations": int(v.max_iterations),
                       "tolerance": float(v.tolerance), "v_max": float(v.v_max), "dtype": v.dtype,
                       "horizon_s": None if v.horizon_s is None else float(v.horizon_s),
+                      "state": v.state, "controls": None if v.controls is None else [int(x) for x in v.controls],
                       "obstacles": [f(o) for o in c.obstacles] if c is not None else [],
                       "state_lower": f(c.lower) if c is not None and c.lower is not None else None,
                       "state_upper": f(c.upper) if c is not None and c.upper is not None else None},
             "cloud": {"merge_resolution": f(self.cloud.merge_resolution),
                       "reference_levels": [int(x) for x in self.cloud.reference_levels],
-                      "heading_scale_m": float(self.cloud.heading_scale_m)},
+                      "heading_scale_m": float(self.cloud.heading_scale_m),
+                      "slices": None if not cl.slice_points else {
+                          "lower": f(cl.slice_lower), "upper": f(cl.slice_upper),
+                          "points": [int(x) for x in cl.slice_points], "selection": cl.selection,
+                          "merge": cl.merge}},
             "runtime": {"budget_us": float(self.runtime.budget_us), "chunk_size": int(self.runtime.chunk_size),
                         "fallback_control": f(self.runtime.fallback_control),
                         "obstacle_margin_m": float(self.runtime.obstacle_margin_m),
@@ -388,11 +466,7 @@ class VehicleConfig:
 
     def control_set(self, levels=None) -> np.ndarray:
         """Ω_ε: the box grid of controls with ``levels`` values per axis (vertices included)."""
-        lo, hi = self.model.control_bounds()
-        levels = self.control_levels if levels is None else levels
-        axes = [np.linspace(lo[i], hi[i], levels[i]) if levels[i] > 1 else np.array([0.5 * (lo[i] + hi[i])])
-                for i in range(len(levels))]
-        return np.array(list(itertools.product(*axes)), dtype=float)
+        return _box(self.model.control_bounds(), self.control_levels if levels is None else levels)
 
     def control_epsilon(self, levels=None) -> float:
         """ε of Prop. 5.5.1: the covering radius of Ω_ε in velocity space, computed by the model
@@ -400,6 +474,13 @@ class VehicleConfig:
         the control gains)."""
         levels = self.control_levels if levels is None else levels
         return float(self.model.control_epsilon(tuple(levels)))
+
+
+def _box(bounds, levels) -> np.ndarray:
+    lo, hi = bounds
+    axes = [np.linspace(lo[i], hi[i], levels[i]) if levels[i] > 1 else np.array([0.5 * (lo[i] + hi[i])])
+            for i in range(len(levels))]
+    return np.array(list(itertools.product(*axes)), dtype=float)
 
 
 def _target(t: "_Reader", model, default_kind=None) -> TargetConfig:
@@ -528,19 +609,21 @@ def estimate_work(cfg: "VehicleConfig") -> WorkEstimate:
     """Sizes of a build of ``cfg``, from the config alone (nothing is allocated)."""
     h, v = cfg.horizon, cfg.value
     nu = int(np.prod(cfg.control_levels, dtype=object))
+    nu_dp = int(np.prod(cfg.dp_levels, dtype=object))
     seq = nu ** h.segments
     ref = int(np.prod(cfg.cloud.reference_levels, dtype=object)) ** h.segments
     sub = h.substeps_per_segment
-    steps = (seq + ref) * h.segments * sub
+    P = cfg.cloud.n_slices                 # every slice integrates every sequence; the reference: the middle slice
+    steps = (P * seq + ref) * h.segments * sub
     n = len(cfg.model.state_names)
-    cloud_bytes = (seq + ref) * (h.segments * sub + 1) * (n + 1) * 8
+    cloud_bytes = (P * seq + ref) * (h.segments * sub + 1) * (n + 1) * 8
     cells = v.grid.size
-    dp = _dp_bytes(cfg.model, v.grid, nu, cfg.cost.state, v.dtype)
+    dp = _dp_bytes(cfg.dp_model, v.grid, nu_dp, cfg.dp_cost.state, v.dtype)
     if v.horizon_s is not None:
         dp += (int(round(v.horizon_s / h.delta_s)) + 1) * cells * 8
     return WorkEstimate(controls=nu, sequences=seq, reference_sequences=ref, cloud_steps=steps,
-                        cloud_bytes=cloud_bytes, cells=cells, transitions=cells * nu,
-                        dp_rk4=cells * nu * v.substeps, dp_bytes=dp,
+                        cloud_bytes=cloud_bytes, cells=cells, transitions=cells * nu_dp,
+                        dp_rk4=cells * nu_dp * v.substeps, dp_bytes=dp,
                         memory_limit_bytes=_memory_limit(v.max_memory_gb), min_sweeps=_min_sweeps(cfg))
 
 
@@ -550,7 +633,7 @@ def _min_sweeps(cfg) -> int:
     if cfg.target.kind == "none" or cfg.value.horizon_s is not None:
         return 0
     g = cfg.value.grid
-    rates = cfg.model.rate_bounds(g.lower, g.upper)
+    rates = cfg.dp_model.rate_bounds(g.lower, g.upper)
     need = 0.0
     for i in range(g.ndim):
         extent = math.pi if g.periodic[i] else max(abs(g.lower[i]), abs(g.upper[i]))
@@ -590,7 +673,8 @@ def check_work(cfg: "VehicleConfig") -> WorkEstimate:
                           f"at most {MAX_CELLS:.3g} grid nodes (got {w.cells:.3g})")
     if w.transitions > MAX_TRANSITIONS:
         raise ConfigError(src, "value.points", list(cfg.value.grid.shape),
-                          f"fewer grid nodes x controls: {w.cells} x {w.controls} = {w.transitions:.3g} "
+                          f"fewer grid nodes x controls: {w.cells} x {w.transitions // max(1, w.cells)} = "
+                          f"{w.transitions:.3g} "
                           f"> {MAX_TRANSITIONS:.3g} (or fewer controls.levels)")
     if w.dp_rk4 > MAX_DP_RK4:
         raise ConfigError(src, "value.substeps", cfg.value.substeps,
@@ -609,6 +693,8 @@ def _check_target_nodes(v: _Reader, grid: GridSpec, target: TargetConfig, constr
     for i, a in enumerate(grid.axes()):
         if target.kind == "pose" and i == 2:
             d, tol = np.abs(wrap_angle(a)), target.heading_tolerance_rad
+        elif target.kind == "pose" and i > 2:       # velocity axes of a "full" grid: the set does not constrain them
+            d, tol = np.abs(a), math.inf
         else:
             d, tol = np.abs(a), (target.position_tolerance_m if target.kind == "pose" else target.radius)
         order = np.argsort(d, kind="stable")
@@ -630,6 +716,43 @@ def _check_target_nodes(v: _Reader, grid: GridSpec, target: TargetConfig, constr
     raise ConfigError(v.source, "value.points", list(grid.shape),
                       f"a grid with a node inside the target set (spacing {spacing}; none lies within the "
                       f"target): refine value.points, shift value.lower/upper or widen {key}")
+
+
+def _slices(cl: _Reader, model, velocity_axes) -> dict:
+    """[cloud.slices]: the grid of initial velocities the cloud is stored for (one entry per
+    velocity axis); required for a model with velocity axes, refused for one without."""
+    if not velocity_axes:
+        if "slices" in cl.data:
+            raise cl.error("slices", cl.data["slices"], f"no [cloud.slices] for model {model.name!r}: it has no "
+                                                        "velocity axes (one cloud, P = 1)")
+        return {}
+    sl = cl.table("slices")
+    names = [model.state_names[a] for a in velocity_axes]
+    k = len(velocity_axes)
+    what = "one per velocity axis: " + ", ".join(names)
+    limits = model.state_limits()
+    lower = sl.vector("lower", k, what=what)
+    upper = sl.vector("upper", k, what=what)
+    points = sl.vector("points", k, integer=True, low=1, high=MAX_SLICE_POINTS, what=what)
+    for j, a in enumerate(velocity_axes):
+        lo_a, hi_a = limits[a]
+        for name, vec in (("lower", lower), ("upper", upper)):
+            if not lo_a <= vec[j] <= hi_a:
+                raise sl.error(name, vec, f"axis {names[j]} within the model's range [{lo_a:g}, {hi_a:g}] "
+                                          f"{model.state_units[a]}")
+        if points[j] > 1 and not upper[j] > lower[j]:
+            raise sl.error("upper", upper, f"upper > lower on axis {names[j]} ({points[j]} points)")
+        if points[j] == 1 and upper[j] != lower[j]:
+            raise sl.error("upper", upper, f"upper = lower on axis {names[j]} (1 point)")
+    P = int(np.prod(points, dtype=object))
+    if P > MAX_SLICES:
+        raise sl.error("points", points, f"at most {MAX_SLICES} slices in all (prod(points) = {P})")
+    out = {"slice_lower": tuple(map(float, lower)), "slice_upper": tuple(map(float, upper)),
+           "slice_points": tuple(int(x) for x in points),
+           "selection": sl.string("selection", "interpolate", choices=("interpolate", "nearest")),
+           "merge": sl.string("merge", "union", choices=("union", "middle"))}
+    sl.check_unknown()
+    return out
 
 
 def load_vehicle_config(path, text: str | None = None) -> VehicleConfig:
@@ -695,37 +818,69 @@ def load_vehicle_config(path, text: str | None = None) -> VehicleConfig:
                           "path is free and V = 0 everywhere")
 
     v = r.table("value")
-    limits = model.state_limits()
-    lower = v.vector("lower", n)
-    upper = v.vector("upper", n)
+    velocity_axes = tuple(getattr(getattr(model, "symmetry", None), "velocity_axes", ()))
+    state = v.string("state", "pose" if velocity_axes else "full", choices=("pose", "full"))
+    dp_levels = None
+    if state == "pose":
+        if not velocity_axes:
+            raise v.error("state", state, f"'full' for model {model.name!r}: it has no velocity axes (its state "
+                                          "is the pose)")
+        if not hasattr(model, "kinematic_reduction"):
+            raise v.error("state", state, f"'full': model {model.name!r} has no kinematic_reduction()")
+        dp_model = model.kinematic_reduction()
+        dp_lo, dp_hi = dp_model.control_bounds()
+        dp_levels = tuple(v.vector("controls", len(dp_model.control_names), [5, 3], integer=True, low=1,
+                                   high=MAX_CONTROLS,
+                                   what="Ω_ε levels of the kinematic reduction: " +
+                                        ", ".join(dp_model.control_names)))
+        for i in range(len(dp_levels)):
+            if (dp_levels[i] == 1) != (dp_lo[i] == dp_hi[i]):
+                raise v.error("controls", list(dp_levels),
+                              f">= 2 levels on {dp_model.control_names[i]} of the kinematic reduction "
+                              f"(it spans {dp_lo[i]:g}..{dp_hi[i]:g}; 1 level only where the bounds are equal)")
+        if int(np.prod(dp_levels, dtype=object)) > MAX_CONTROLS:
+            raise v.error("controls", list(dp_levels), f"at most {MAX_CONTROLS} controls in the DP's Ω_ε")
+        if cost.time <= 0.0 and target.kind != "none":
+            raise ConfigError(source, "cost.time", cost.time,
+                              "a time cost > 0 with value.state = 'pose' (the pose-only DP uses cost.time alone; "
+                              "state and control weights are dropped)")
+    else:
+        if "controls" in v.data:
+            raise v.error("controls", v.data["controls"], "no value.controls with value.state = 'full' (the DP "
+                                                          "uses controls.levels of the vehicle)")
+        dp_model = model
+    nd = len(dp_model.state_names)
+    limits = dp_model.state_limits()
+    lower = v.vector("lower", nd, what="one per axis of the value grid: " + ", ".join(dp_model.state_names))
+    upper = v.vector("upper", nd, what="one per axis of the value grid: " + ", ".join(dp_model.state_names))
     for name, vec in (("lower", lower), ("upper", upper)):
-        for i in range(n):
+        for i in range(nd):
             lo_i, hi_i = limits[i]
             if not lo_i <= vec[i] <= hi_i:
-                raise v.error(name, vec, f"axis {model.state_names[i]} within the model's range "
-                                         f"[{lo_i:g}, {hi_i:g}] {model.state_units[i]}")
-    shape = v.vector("points", n, integer=True, low=2, high=100_000)
-    periodic = v.bools("periodic", n, [i in model.heading_axes for i in range(n)])
-    for i in range(n):
+                raise v.error(name, vec, f"axis {dp_model.state_names[i]} within the model's range "
+                                         f"[{lo_i:g}, {hi_i:g}] {dp_model.state_units[i]}")
+    shape = v.vector("points", nd, integer=True, low=2, high=100_000)
+    periodic = v.bools("periodic", nd, [i in dp_model.heading_axes for i in range(nd)])
+    for i in range(nd):
         if not upper[i] > lower[i]:
-            raise v.error("upper", upper, f"each upper bound > its lower bound (axis {model.state_names[i]})")
-    for i in range(n):
-        if periodic[i] and i not in model.heading_axes:
-            raise v.error("periodic", periodic, f"periodic only on heading axes ({model.state_names[i]} is not one)")
-    for i in model.heading_axes:
+            raise v.error("upper", upper, f"each upper bound > its lower bound (axis {dp_model.state_names[i]})")
+    for i in range(nd):
+        if periodic[i] and i not in dp_model.heading_axes:
+            raise v.error("periodic", periodic, f"periodic only on heading axes ({dp_model.state_names[i]} is not one)")
+    for i in dp_model.heading_axes:
         if periodic[i] and not math.isclose(upper[i] - lower[i], 2 * math.pi, rel_tol=1e-6):
-            raise v.error("upper", upper, f"heading axis {model.state_names[i]} spanning 2π (periodic)")
+            raise v.error("upper", upper, f"heading axis {dp_model.state_names[i]} spanning 2π (periodic)")
     grid = GridSpec(tuple(map(float, lower)), tuple(map(float, upper)), tuple(shape), tuple(periodic))
     dt = float(v.number("dt_s", low=0, low_open=True, high=1000.0, unit="s"))
-    rates = model.rate_bounds(grid.lower, grid.upper)
-    for i in range(n):
+    rates = dp_model.rate_bounds(grid.lower, grid.upper)
+    for i in range(nd):
         if periodic[i]:
             continue
         half = 0.5 * (upper[i] - lower[i])
         if rates[i] * dt > half:
             raise v.error("dt_s", dt,
-                          f"a DP step that stays inside the grid: in {dt:g} s axis {model.state_names[i]} moves up "
-                          f"to {rates[i] * dt:.3g} {model.state_units[i]}, more than half the grid's extent "
+                          f"a DP step that stays inside the grid: in {dt:g} s axis {dp_model.state_names[i]} moves "
+                          f"up to {rates[i] * dt:.3g} {dp_model.state_units[i]}, more than half the grid's extent "
                           f"({half:.3g}); a step <= {half / rates[i]:.3g} s")
     substeps = int(v.number("substeps", 2, integer=True, low=1, high=MAX_DP_SUBSTEPS))
     max_it = int(v.number("max_iterations", 1000, integer=True, low=1, high=MAX_ITERATIONS))
@@ -735,9 +890,10 @@ def load_vehicle_config(path, text: str | None = None) -> VehicleConfig:
         v_max=float(v.number("v_max", 1000.0, low=0, low_open=True, high=1e12)),
         dtype=v.string("dtype", "float64", choices=("float64", "float32")),
         max_memory_gb=float(v.number("max_memory_gb", 8.0, low=0, low_open=True, high=1e5, unit="GiB")),
-        constraints=_constraints(v, n, target, limits),
+        constraints=_constraints(v, nd, target, limits),
         horizon_s=None,
-        allow_unconverged=v.boolean("allow_unconverged", False))
+        allow_unconverged=v.boolean("allow_unconverged", False),
+        state=state, controls=dp_levels)
     hz = v.get("horizon_s", None)
     if hz is not None:
         hz = float(v.number("horizon_s", low=0, low_open=True, high=MAX_TIME_S, unit="s"))
@@ -751,7 +907,7 @@ def load_vehicle_config(path, text: str | None = None) -> VehicleConfig:
     if hz is None and target.kind == "none" and any(terminal):
         raise k.error("terminal", list(terminal), "zeros unless value.horizon_s sets a finite horizon")
     v.check_unknown()
-    _check_target_nodes(v, grid, target, value.constraints, model)
+    _check_target_nodes(v, grid, target, value.constraints, dp_model)
 
     cl = r.table("cloud", required=False)
     res = cl.vector("merge_resolution", n, [0.05] * n, low=0, high=MAX_WORLD_M)
@@ -765,8 +921,9 @@ def load_vehicle_config(path, text: str | None = None) -> VehicleConfig:
             raise cl.error("reference_levels", ref,
                            f"at least controls.levels {list(levels)} per axis (a denser Ω_ε), "
                            f"and 1 on an axis whose bounds are equal")
+    slices = _slices(cl, model, velocity_axes)
     cloud = CloudConfig(tuple(map(float, res)), tuple(ref),
-                        float(cl.number("heading_scale_m", 1.0, low=0, high=MAX_WORLD_M)))
+                        float(cl.number("heading_scale_m", 1.0, low=0, high=MAX_WORLD_M)), **slices)
     cl.check_unknown()
 
     backward = None

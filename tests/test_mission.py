@@ -54,3 +54,96 @@ def test_online_obstacles_detour_keeps_the_margin_and_masking_alone_does_not(def
     assert res.margin_relaxed_steps == 0 and set(res.statuses) == {"ok"}
     blind = run_mission(Controller(tables, budget_us=1e7, detours=False), default_config.model, default_config.cost, sc)
     assert blind.margin_relaxed_steps >= 1 and blind.min_clearance_m < 0.4
+
+
+def _accepts_current() -> bool:
+    import inspect
+    return "current" in inspect.signature(Controller.step).parameters
+
+
+def test_waypoints_with_a_current_on_the_tables_and_the_plot(small_build, small_config, tmp_path):
+    """A two-waypoint mission in a Gauss-Markov current: every waypoint reached, actuator limits
+    respected at every sample, and the plot (trajectory + actuators) written."""
+    from asmpc.report.plot import plot_mission
+    p = tmp_path / "wp.toml"
+    p.write_text("""
+[mission]
+start = [0.0, 0.0, 0.0]
+time_limit_s = 120.0
+[[mission.waypoints]]
+x = 6.0
+y = 2.0
+tolerance_m = 0.5
+[[mission.waypoints]]
+x = 8.0
+y = 8.0
+tolerance_m = 0.5
+[current]
+kind = "gauss_markov"
+speed_mps = 0.1
+direction_rad = 1.0
+mu_per_s = 0.1
+sigma = 0.01
+speed_max_mps = 0.15
+seed = 2
+""" + ("" if _accepts_current() else 'estimate = "none"\n'))   # until Controller.step takes current=
+    sc = load_scenario_config(p, n_controls=2)
+    tables = load_tables(small_build.path)
+    res = run_mission(Controller(tables), small_config.model, small_config.cost, sc)
+    assert res.reached and res.waypoints_reached == 2 and res.limit_violations == 0
+    assert res.current_kind == "gauss_markov" and np.all(np.hypot(res.log["current_x"], res.log["current_y"]) <= 0.15 + 1e-12)
+    png = tmp_path / "wp.png"
+    plot_mission(png, res, tables, sc)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+class SurgeYaw:
+    """A toy AUV for the plant: (x, y, psi, u, r), u' = thrust - u, r' = rudder - r."""
+    name = "surge_yaw"
+    state_names = ("x", "y", "psi", "u", "r")
+    control_names = ("thrust", "rudder")
+
+    def f(self, x, u, d=None, xp=np):
+        from asmpc.models.base import current_of
+        cx, cy = current_of(d, xp, x[..., 2])
+        return xp.stack([x[..., 3] * xp.cos(x[..., 2]) + cx, x[..., 3] * xp.sin(x[..., 2]) + cy, x[..., 4],
+                         u[..., 0] - x[..., 3], u[..., 1] - x[..., 4]], axis=-1)
+
+    def control_bounds(self):
+        return np.array([0.0, -0.5]), np.array([1.5, 0.5])
+
+    def actuator_lag_s(self):
+        return (0.5, None)
+
+    def parameters(self):
+        return {"max_speed_mps": 1.5}
+
+
+def test_plot_of_a_model_with_velocity_states_and_lagged_actuators(tmp_path):
+    """The time plot shows u, r and command vs actuator against the limits for an AUV-like model."""
+    from types import SimpleNamespace
+
+    from asmpc.config import ScenarioConfig, Waypoint
+    from asmpc.report.plot import plot_mission
+
+    class Hold:
+        budget_us = 1e9
+
+        def value(self, s, t):
+            return 0.0
+
+        def step(self, s, t, obstacles=(), current=None):
+            return SimpleNamespace(controls=np.array([[2.0, 0.3], [1.0, -0.2]]), segment_s=0.5, hold_s=1.0,
+                                   predicted_state=s, value=0.0, index=0, status=SimpleNamespace(value="ok"),
+                                   elapsed_us=1.0)
+    from asmpc.config import CurrentConfig
+    sc = ScenarioConfig("t", (0.0,) * 5, (50.0, 0.0, 0.0), 0.3, 3.2, 6.0, 0.01,
+                        waypoints=(Waypoint(50.0, 0.0, 0.3),), current=CurrentConfig("constant", 0.2, 1.5))
+    res = run_mission(Hold(), SurgeYaw(), None, sc)
+    assert res.lag_s == [0.5, None] and res.limit_violations == 0
+    assert 0 < res.clamped_samples < res.samples and res.saturated_samples >= res.clamped_samples
+    assert np.nanmax(res.log["thrust"]) <= 1.5 and np.nanmin(res.log["rudder"]) >= -0.5
+    assert res.nominal_speed_mps == 1.5 and res.to_json_dict()["current"]["kind"] == "constant"
+    png = tmp_path / "auv.png"
+    plot_mission(png, res, None, sc)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

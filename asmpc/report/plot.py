@@ -49,9 +49,10 @@ def plot_mission(path, result, tables, scenario, title: str = "") -> None:
     sn = list(getattr(tables, "state_names", ()) or ["x", "y", "theta"])
     ipsi = 2
     pts = getattr(tables, "cloud_points", None)
+    every = max(1, len(result.records) // 40)          # the cloud at 40 decisions at most
     for k, rec in enumerate(result.records):
         s = rec.sampled_state
-        if pts is not None:
+        if pts is not None and k % every == 0:
             c, si = math.cos(s[ipsi]), math.sin(s[ipsi])
             wx = s[0] + c * pts[:, 0] - si * pts[:, 1]
             wy = s[1] + si * pts[:, 0] + c * pts[:, 1]
