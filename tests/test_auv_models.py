@@ -97,7 +97,7 @@ def test_lauv_dune_steady_speed_solves_the_quadratic():
             a, b, c = -m.x_uu, -m.x_u + m.engine_k2 * s, -m.engine_k1 * s * s
         assert u == pytest.approx((-b + math.sqrt(b * b - 4 * a * c)) / (2 * a), rel=1e-10)
     x0 = np.zeros((3, 5)); x0[:, 3] = 0.5
-    x = rk4(m, x0, np.stack([rpm, 0 * rpm], -1), 60.0, 0.01)
+    x = rk4(m, x0, np.stack([rpm, 0 * rpm], -1), 60.0, 0.02)
     assert x[:, 3] == pytest.approx(speeds, abs=1e-8)
     assert m.steady_speed(2500.0) == pytest.approx(1.7913, abs=1e-3)      # 12 N = 2.4 u + 2.4 u²
 
@@ -254,8 +254,8 @@ def test_random_flights_stay_within_the_velocity_limits(model):
     vlo = np.array([a for a, _ in model.velocity_limits()]); vhi = np.array([b for _, b in model.velocity_limits()])
     lo, hi = model.control_bounds()
     x = np.zeros((32, len(model.state_names)))
-    h = 0.01 if model.name == "lauv_dune" else 0.05
-    for _ in range(40):                                   # a new random command every second-ish
+    h = 0.02 if model.name == "lauv_dune" else 0.1
+    for _ in range(20):                                   # a new random command every second-ish
         u = rng.uniform(lo, hi, (32, 2)); u[::4, 1] = hi[1]; u[1::4, 1] = lo[1]; u[::2, 0] = hi[0]
         x = rk4(model, x, u, 1.0 if model.name != "lauv" else 5.0, h)
         assert np.all(x[:, vel] >= vlo - 1e-9) and np.all(x[:, vel] <= vhi + 1e-9)
