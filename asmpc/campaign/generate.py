@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from asmpc.config import NoiseConfig, Obstacle
-from asmpc.campaign.spec import Campaign, ObstacleSpec
+from asmpc.campaign.spec import Campaign, CurrentSpec, ObstacleSpec, TransitSpec
 
 
 def _compose(T, rel):
@@ -68,6 +68,39 @@ def _clear(p, obstacles, margin):
     return all(math.hypot(p[0] - ox, p[1] - oy) >= r + margin for ox, oy, r in obstacles)
 
 
+def _transit(rng, spec: TransitSpec, base_start):
+    """(start state, waypoints) of a random transit from the world origin."""
+    from asmpc.config import Waypoint
+    n_wp = int(rng.integers(spec.waypoints[0], spec.waypoints[1] + 1))
+    heading = float(rng.uniform(-math.pi, math.pi))
+    x = y = 0.0
+    wps = []
+    for k in range(n_wp):
+        if k:
+            heading += _uniform(rng, spec.turn_rad)
+        L = _uniform(rng, spec.leg_m)
+        x, y = x + L * math.cos(heading), y + L * math.sin(heading)
+        wps.append(Waypoint(float(x), float(y), float(spec.tolerance_m)))
+    h0 = math.atan2(wps[0].y, wps[0].x) + _uniform(rng, spec.start_heading_rad)
+    start = list(base_start)
+    start[0], start[1], start[2] = 0.0, 0.0, (h0 + math.pi) % (2 * math.pi) - math.pi
+    if spec.start_speed_mps is not None and len(start) > 3:
+        start[3] = _uniform(rng, spec.start_speed_mps)
+    return tuple(float(v) for v in start), tuple(wps)
+
+
+def _current(rng, spec: CurrentSpec, base_current):
+    """The run's current: the mission's [current] parameters with a drawn mean speed and direction."""
+    from asmpc.config import CurrentConfig
+    cur = base_current if base_current is not None else CurrentConfig()
+    v = _uniform(rng, spec.speed_mps)
+    d = _uniform(rng, spec.direction_rad)
+    return dataclasses.replace(cur, kind=spec.kind, speed_mps=v, direction_rad=d,
+                               speed_min_mps=max(0.0, v - spec.speed_band_mps), speed_max_mps=v + spec.speed_band_mps,
+                               direction_min_rad=d - spec.direction_band_rad, direction_max_rad=d + spec.direction_band_rad,
+                               seed=int(rng.integers(2 ** 31)))
+
+
 def make_run(campaign: Campaign, seed: int, index: int, margin: float, info: dict | None = None):
     """The mission (a :class:`asmpc.config.ScenarioConfig`) of run ``index`` with ``seed``, and
     the name of its kind. ``margin``: the controller's obstacle margin [m]: drawn starts are
@@ -115,11 +148,19 @@ def make_run(campaign: Campaign, seed: int, index: int, margin: float, info: dic
         noise = NoiseConfig(base.noise.process_std, base.noise.sensor_std, int(rng.integers(2 ** 31)))
     else:
         noise = None
+    extra = {}
+    if kind.transit is not None:
+        start, wps = _transit(rng, kind.transit, base.start)
+        last = wps[-1]
+        T = (last.x, last.y, 0.0)
+        extra["waypoints"] = wps
+    if kind.current is not None:
+        extra["current"] = _current(rng, kind.current, getattr(base, "current", None))
     sc = dataclasses.replace(
         base, start=tuple(map(float, start)), target=tuple(map(float, T)),
         obstacles=tuple(Obstacle(float(x), float(y), float(r)) for x, y, r in obstacles), noise=noise,
         time_limit_s=float(kind.time_limit_s if kind.time_limit_s is not None else base.time_limit_s),
-        name=f"{campaign.name}[{index}] {kind.name}")
+        name=f"{campaign.name}[{index}] {kind.name}", **extra)
     if info is not None:
         info["obstacles_requested"] = requested
         info["obstacles_placed"] = len(obstacles) - len(fixed)
@@ -157,6 +198,8 @@ def campaign_problems(campaign: Campaign, grid, margin: float) -> list:
         return not (lo[0] <= x <= hi[0] and lo[1] <= y <= hi[1])
     for ki, kind in enumerate(campaign.kinds):
         key = f"campaign.kind[{ki}]"
+        if kind.transit is not None:
+            continue           # transits draw their own waypoints; far ones are flown by carrot
         T = tuple(kind.target) if kind.target is not None else tuple(base.target)
         fixed = kind.fixed_obstacles if kind.fixed_obstacles is not None else tuple(
             (o.x, o.y, o.radius) for o in base.obstacles)

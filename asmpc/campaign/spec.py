@@ -35,6 +35,35 @@ class ObstacleSpec:
 
 
 @dataclass(frozen=True)
+class TransitSpec:
+    """Random waypoint transits of a kind: ``waypoints`` legs in all, each ``leg_m`` long,
+    turning by ``turn_rad`` from the previous leg (the first leg's direction is uniform in
+    [-π, π)), each waypoint with ``tolerance_m``; the vehicle starts at the world origin
+    heading along the first leg plus ``start_heading_rad``, its other state values from the
+    mission's ``start`` (velocity axes: ``start_speed_mps`` for the surge speed axis 3 when given)."""
+    waypoints: Range = (4, 4)
+    leg_m: Range = (40.0, 40.0)
+    turn_rad: Range = (-1.57, 1.57)
+    tolerance_m: float = 3.0
+    start_heading_rad: Range = (0.0, 0.0)
+    start_speed_mps: Range | None = None
+
+
+@dataclass(frozen=True)
+class CurrentSpec:
+    """Random currents of a kind: mean speed in ``speed_mps`` and direction in
+    ``direction_rad`` (world frame, the direction the water flows to) drawn per run; the
+    Gauss–Markov parameters (``mu_per_s``, ``sigma``, ...) come from the mission's
+    ``[current]`` table, and the speed (direction) is clamped to the drawn mean ± ``speed_band_mps``
+    (± ``direction_band_rad``)."""
+    speed_mps: Range = (0.0, 0.0)
+    direction_rad: Range = (-math.pi, math.pi)
+    kind: str = "gauss_markov"
+    speed_band_mps: float = 0.05
+    direction_band_rad: float = 0.3
+
+
+@dataclass(frozen=True)
 class Kind:
     name: str
     weight: int = 1
@@ -46,6 +75,8 @@ class Kind:
     fixed_obstacles: tuple | None = None    # ((x, y, r), ...) in the world frame; None: the mission's
     noise: tuple | None = None              # (process_std, sensor_std); None: the mission's
     time_limit_s: float | None = None
+    transit: TransitSpec | None = None      # random waypoint transits (replaces start/target)
+    current: CurrentSpec | None = None      # random currents
 
 
 @dataclass(frozen=True)
@@ -89,6 +120,35 @@ def _obstacle_spec(r: _Reader) -> ObstacleSpec:
         raise r.error("radius_m", list(spec.radius_m), "radii > 0")
     if spec.along[1] > 1:
         raise r.error("along", list(spec.along), "fractions of the start→target line in [0, 1]")
+    r.check_unknown()
+    return spec
+
+
+def _transit_spec(r: _Reader) -> TransitSpec:
+    wp = _range(r, "waypoints", [4, 4], low=1)
+    if wp[0] != int(wp[0]) or wp[1] != int(wp[1]) or wp[1] > 1000:
+        raise r.error("waypoints", list(wp), "whole numbers in [1, 1000]")
+    leg = _range(r, "leg_m", [40.0, 40.0], low=0.0)
+    if leg[0] <= 0:
+        raise r.error("leg_m", list(leg), "leg lengths > 0 m")
+    speed = r.get("start_speed_mps", None)
+    spec = TransitSpec(
+        waypoints=(int(wp[0]), int(wp[1])), leg_m=leg,
+        turn_rad=_range(r, "turn_rad", [-1.57, 1.57], bound=math.pi),
+        tolerance_m=float(r.number("tolerance_m", 3.0, low=0, low_open=True, high=MAX_WORLD_M, unit="m")),
+        start_heading_rad=_range(r, "start_heading_rad", [0.0, 0.0], bound=math.pi),
+        start_speed_mps=None if speed is None else _range(r, "start_speed_mps", None, low=0.0, bound=50.0))
+    r.check_unknown()
+    return spec
+
+
+def _current_spec(r: _Reader) -> CurrentSpec:
+    spec = CurrentSpec(
+        speed_mps=_range(r, "speed_mps", [0.0, 0.0], low=0.0, bound=20.0),
+        direction_rad=_range(r, "direction_rad", [-math.pi, math.pi], bound=2 * math.pi),
+        kind=r.string("kind", "gauss_markov", choices=("constant", "gauss_markov")),
+        speed_band_mps=float(r.number("speed_band_mps", 0.05, low=0, high=20.0, unit="m/s")),
+        direction_band_rad=float(r.number("direction_band_rad", 0.3, low=0, high=2 * math.pi, unit="rad")))
     r.check_unknown()
     return spec
 
@@ -165,7 +225,12 @@ def _kind(r: _Reader, index: int, n: int) -> Kind:
         else:
             raise r.error("min_distance_m", min_d, "no value: it filters drawn starts, and this kind has no "
                           "start ranges or starts")
-    kind = Kind(name, weight, target, ranges, starts, min_d, obstacles, fixed, noise, limit)
+    transit = _transit_spec(r.table("transit")) if "transit" in r.data else None
+    if transit is not None and (ranges is not None or starts is not None or target is not None):
+        raise r.error("transit", r.data["transit"], "a transit kind draws its own start and waypoints: "
+                      "no start, starts or target with it")
+    current = _current_spec(r.table("current")) if "current" in r.data else None
+    kind = Kind(name, weight, target, ranges, starts, min_d, obstacles, fixed, noise, limit, transit, current)
     r.check_unknown()
     return kind
 

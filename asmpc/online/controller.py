@@ -298,6 +298,18 @@ class Controller:
         return Decision(tb.fallback_controls.copy(), seg, pred, math.inf, -1,
                         status, (time.perf_counter_ns() - t0) / 1e3, 0, message)
 
+    def _sample_at(self, i: int, k: int):
+        """Body-frame state of point ``i`` at path sample ``k`` of the cloud the step evaluated:
+        the nearest slice's, or the blend of the corner slices (the same weights as the values)."""
+        if self._loaded != -1:
+            return self._slice.full_paths[i, k] if k != self._replan_k else self._pred_list[i]
+        sel = self._selector
+        out = 0.0
+        for w, p in zip(sel.weights.tolist(), sel.index):
+            if w:
+                out = out + w * self._slices[p].full_paths[i, k]
+        return out
+
     def _pose(self, state):
         """(x, y, ψ) of a parsed full state."""
         ix, iy, ipsi = self._pose_axes
@@ -584,7 +596,7 @@ class Controller:
         duration = k * self._sample_s
         segs = min(len(self._controls[best_i]), int(math.ceil(duration / self._segment_s - 1e-9)))
         drift = (cx * duration, cy * duration) if drifting else None
-        pred = self._world(full, self._slice.full_paths[best_i, k], drift)
+        pred = self._world(full, self._sample_at(best_i, k), drift)
         elapsed = (time.perf_counter_ns() - t0) / 1e3
         if elapsed > self.budget_us and not cut:
             cut.append(f"step took {elapsed:.0f} us")
@@ -616,7 +628,7 @@ class Controller:
         k = self._replan_k
         ctl = self._controls[i] if k == self._n_samples else self._controls[i][:self._replan_segs]
         dur = k * self._sample_s
-        pred = self._world(s, self._pred_list[i],
+        pred = self._world(s, self._sample_at(i, k),
                            None if current is None else (current[0] * dur, current[1] * dur))
         elapsed = (time.perf_counter_ns() - t0) / 1e3
         if elapsed > self.budget_us:
