@@ -149,7 +149,7 @@ def precision(tables_path):
     t = load_tables(tables_path)
     sc = load_scenario_config(ROOT / "examples" / "thesis_5_6_2.toml")
     for dt in ("float64", "float32"):
-        tt = dataclasses.replace(t, V=sols[dt].V)
+        tt = t.with_value(sols[dt].V)
         m = run_mission(Controller(tt), cfg.model, cfg.cost, sc)
         out[dt]["mission"] = {"reached": m.reached, "cost_ratio": m.realized_cost / m.predicted_cost}
     return out

@@ -8,7 +8,8 @@ import h5py
 import numpy as np
 import pytest
 
-from asmpc.artifacts_schema import DATASETS, SCHEMA_VERSION, ArtifactError, read_artifact, seal_file
+from asmpc.artifacts_schema import SCHEMA_VERSION, ArtifactError, read_artifact, seal_file
+from asmpc.artifacts_schema.layout import required_datasets
 from asmpc.online import load_tables
 from tests.conftest import EXAMPLES
 
@@ -25,10 +26,11 @@ def test_round_trip_preserves_every_table(small_build, small_config):
     assert a["/"]["schema_version"] == SCHEMA_VERSION
     assert a["/"]["config_toml"] == small_config.text
     assert a["/"]["config_sha256"] == small_config.sha256
-    assert a["/cloud"]["hausdorff_estimate"] == pytest.approx(small_build.hausdorff_estimate)
-    assert a["/build"]["seconds"] > 0 and a["/value"]["iterations"] == small_build.value.iterations
+    assert a["/clouds/main"]["hausdorff_estimate"] == pytest.approx(small_build.hausdorff_estimate)
+    assert a["/build"]["seconds"] > 0 and a["/values/main"]["iterations"] == small_build.value.iterations
+    assert t.manifest["clouds"]["main"]["slices"] == 1 and t.cloud.n_slices == 1
     with h5py.File(small_build.path) as f:
-        for d in DATASETS:
+        for d in required_datasets(t.manifest):
             assert "sha256" in f[d].attrs and "units" in f[d].attrs
 
 
@@ -41,7 +43,7 @@ def _copy(src, tmp_path, name="t.h5"):
 def test_one_flipped_byte_in_a_dataset_is_refused(small_build, tmp_path):
     dst = _copy(small_build.path, tmp_path)
     with h5py.File(dst) as f:
-        off = f["/value/V"].id.get_offset() + 8 * 17 + 3
+        off = f["/values/main/V"].id.get_offset() + 8 * 17 + 3
     with open(dst, "r+b") as fh:
         fh.seek(off)
         b = fh.read(1)
@@ -53,7 +55,7 @@ def test_one_flipped_byte_in_a_dataset_is_refused(small_build, tmp_path):
     seal_file(dst)                      # re-sealed (no secret needed): the dataset's own digest still refuses
     with pytest.raises(ArtifactError) as e:
         load_tables(dst)
-    assert e.value.check == "digest" and "/value/V" in str(e.value) and str(dst) in str(e.value)
+    assert e.value.check == "digest" and "/values/main/V" in str(e.value) and str(dst) in str(e.value)
 
 
 def test_truncated_file_is_refused(small_build, tmp_path):
@@ -70,7 +72,8 @@ def test_wrong_schema_version_is_refused(small_build, tmp_path):
     with h5py.File(dst, "r+") as f:
         f.attrs["schema_version"] = SCHEMA_VERSION + 1
     seal_file(dst)
-    with pytest.raises(ArtifactError, match="schema_version is 2; this runtime reads version 1") as e:
+    with pytest.raises(ArtifactError, match=r"schema_version is 3: rebuild it with asmpc-build "
+                                            r"\(this runtime reads schema 2\)") as e:
         load_tables(dst)
     assert e.value.check == "schema_version"
 
@@ -78,7 +81,7 @@ def test_wrong_schema_version_is_refused(small_build, tmp_path):
 def test_tampered_attribute_is_refused(small_build, tmp_path):
     dst = _copy(small_build.path, tmp_path)
     with h5py.File(dst, "r+") as f:
-        f["/value"].attrs["dt_s"] = 0.5
+        f["/values/main"].attrs["dt_s"] = 0.5
     seal_file(dst)
     with pytest.raises(ArtifactError, match="attributes do not match"):
         read_artifact(dst)
@@ -102,7 +105,7 @@ def test_atomic_write_leaves_no_partial_file(small_config, tmp_path, monkeypatch
         raise KeyboardInterrupt
     monkeypatch.setattr(io, "dataset_digest", boom)
     with pytest.raises(KeyboardInterrupt):
-        io.write_artifact(out, {"/value/V": np.zeros(3)}, {"/": {}})
+        io.write_artifact(out, {"/values/main/V": np.zeros(3)}, {"/": {}})
     assert list(tmp_path.iterdir()) == []
 
 
@@ -111,7 +114,7 @@ def test_asmpc_run_exits_2_on_an_unusable_artifact(small_build, tmp_path, damage
     dst = _copy(small_build.path, tmp_path)
     if damage == "flip":
         with h5py.File(dst) as f:
-            off = f["/cloud/cost"].id.get_offset()
+            off = f["/clouds/main/cost"].id.get_offset()
         raw = bytearray(dst.read_bytes())
         raw[off] ^= 0xFF
         dst.write_bytes(bytes(raw))

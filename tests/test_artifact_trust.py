@@ -181,12 +181,17 @@ def _edit_matrix(src: Path, out: Path) -> dict:
         p = case(f"attr-delete {obj}@{k}")
         with h5py.File(p, "r+") as f:
             del f[obj].attrs[k]
-    p = case("add dataset /cloud/extra")
+    p = case("add dataset /clouds/main/extra")
     with h5py.File(p, "r+") as f:
         x = np.arange(5.0)
-        f["/cloud/extra"] = x
-        f["/cloud/extra"].attrs["sha256"] = fixed(aio.dataset_digest(x))
-        f["/cloud/extra"].attrs["units"] = fixed("")
+        f["/clouds/main/extra"] = x
+        f["/clouds/main/extra"].attrs["sha256"] = fixed(aio.dataset_digest(x))
+        f["/clouds/main/extra"].attrs["units"] = fixed("")
+    p = case("add dataset /values/extra/V")
+    with h5py.File(p, "r+") as f:
+        x = np.arange(5.0)
+        f["/values/extra/V"] = x
+        f["/values/extra/V"].attrs["sha256"] = fixed(aio.dataset_digest(x))
     p = case("add attribute /@extra")
     with h5py.File(p, "r+") as f:
         f.attrs["extra"] = 1
@@ -295,8 +300,8 @@ def structural(small_build, tmp_path_factory):
     fifo = d / "fifo"
     os.mkfifo(fifo)
     with h5py.File(src) as f:
-        cost = f["/cloud/cost"][()]
-    N = len(cost)
+        cost = f["/clouds/main/cost"][()]
+    N = cost.size
     want = aio.dataset_digest(cost)
     other = d / "other.h5"
     with h5py.File(other, "w") as g:
@@ -307,13 +312,13 @@ def structural(small_build, tmp_path_factory):
 
     def vds(src_file):
         def make(f, name):
-            lay = h5py.VirtualLayout(shape=(N,), dtype="f8")
-            lay[:] = h5py.VirtualSource(str(src_file), "/cost", shape=(N,))
+            lay = h5py.VirtualLayout(shape=cost.shape, dtype="f8")
+            lay[...] = h5py.VirtualSource(str(src_file), "/cost", shape=cost.shape)
             f.create_virtual_dataset(name, lay, fillvalue=0)
         return make
 
     def external(target):
-        return lambda f, name: f.create_dataset(name, shape=(N,), dtype="<f8",
+        return lambda f, name: f.create_dataset(name, shape=cost.shape, dtype="<f8",
                                                 external=[(str(target), 0, 8 * N)])
 
     edits = {
@@ -321,28 +326,31 @@ def structural(small_build, tmp_path_factory):
         "external": external(rawfile), "external-fifo": external(fifo),
         "links-external": lambda f, name: f.__setitem__(name, h5py.ExternalLink(str(other), "/cost")),
         "links-external-fifo": lambda f, name: f.__setitem__(name, h5py.ExternalLink(str(fifo), "/cost")),
-        "links-soft": lambda f, name: (f.__setitem__("/cloud/cost_data", cost),
-                                       f.__setitem__(name, h5py.SoftLink("/cloud/cost_data"))),
-        "links-hard-alias": lambda f, name: (f.__setitem__(name, cost), f.__setitem__("/cloud/alias", f[name])),
+        "links-soft": lambda f, name: (f.__setitem__("/clouds/main/cost_data", cost),
+                                       f.__setitem__(name, h5py.SoftLink("/clouds/main/cost_data"))),
+        "links-hard-alias": lambda f, name: (f.__setitem__(name, cost),
+                                             f.__setitem__("/clouds/main/alias", f[name])),
         "size-huge-declared": lambda f, name: f.create_dataset(name, shape=(200_000_000,), dtype="f8"),
         "size-huge-2d": lambda f, name: f.create_dataset(name, shape=(2 ** 20, 2 ** 20), dtype="f8"),
-        "storage-declared-beyond-stored": lambda f, name: f.create_dataset(name, shape=(N + 10,), dtype="f8"),
-        "filters-gzip": lambda f, name: f.create_dataset(name, data=cost, chunks=(N,), compression="gzip"),
-        "filters-shuffle": lambda f, name: f.create_dataset(name, data=cost, chunks=(N,), shuffle=True),
-        "storage-chunked": lambda f, name: f.create_dataset(name, data=cost, chunks=(max(1, N // 2),)),
-        "dtype-compound": lambda f, name: f.create_dataset(name, data=np.zeros(N, dtype=[("a", "f8"), ("b", "i4")])),
-        "dtype-string": lambda f, name: f.create_dataset(name, data=np.array(["x"] * N, dtype=h5py.string_dtype())),
-        "shape-beyond-layout": lambda f, name: f.create_dataset(name, data=np.append(cost, 1.0)),
+        "storage-declared-beyond-stored": lambda f, name: f.create_dataset(name, shape=(1, N + 10), dtype="f8"),
+        "filters-gzip": lambda f, name: f.create_dataset(name, data=cost, chunks=cost.shape, compression="gzip"),
+        "filters-shuffle": lambda f, name: f.create_dataset(name, data=cost, chunks=cost.shape, shuffle=True),
+        "storage-chunked": lambda f, name: f.create_dataset(name, data=cost, chunks=(1, max(1, N // 2))),
+        "dtype-compound": lambda f, name: f.create_dataset(name, data=np.zeros(cost.shape,
+                                                                                 dtype=[("a", "f8"), ("b", "i4")])),
+        "dtype-string": lambda f, name: f.create_dataset(name, data=np.array([["x"] * N],
+                                                                               dtype=h5py.string_dtype())),
+        "shape-beyond-layout": lambda f, name: f.create_dataset(name, data=np.append(cost, 1.0)[None]),
     }
     for i, (name, make) in enumerate(edits.items()):
         p = _copy(src, d / f"s{i:02d}.h5")
         with h5py.File(p, "r+") as f:
-            _replace(f, "/cloud/cost", make)
-        _attacker_reseal(p, {"/cloud/cost": want} if name.split("-")[0] in ("virtual", "external") else {})
+            _replace(f, "/clouds/main/cost", make)
+        _attacker_reseal(p, {"/clouds/main/cost": want} if name.split("-")[0] in ("virtual", "external") else {})
         cases[name] = p
     p = _copy(src, d / "named-type.h5")
     with h5py.File(p, "r+") as f:
-        f["/cloud/t"] = np.dtype("f8")
+        f["/clouds/main/t"] = np.dtype("f8")
     _attacker_reseal(p)
     cases["structure-named-datatype"] = p
     p = _copy(src, d / "vlen.h5")
@@ -357,7 +365,7 @@ def structural(small_build, tmp_path_factory):
     cases["structure-nested-too-deep"] = p
     p = _copy(src, d / "many.h5")
     with h5py.File(p, "r+") as f:
-        for i in range(300):
+        for i in range(aio.MAX_OBJECTS + 50):
             f.create_group(f"/g{i}")
     _attacker_reseal(p)
     cases["structure-too-many-objects"] = p
@@ -412,6 +420,27 @@ def _attr(group, name, value):
     return edit
 
 
+def _manifest(fn):
+    def edit(f):
+        m = json.loads(f.attrs["manifest_json"])
+        fn(m)
+        f.attrs["manifest_json"] = fixed(json.dumps(m))
+    return edit
+
+
+def _both(*edits):
+    """Edits applied together (an attribute and the manifest entry that mirrors it)."""
+    def edit(f):
+        for e in edits:
+            e(f)
+    return edit
+
+
+def _extra_value(f):
+    """A value table that the manifest does not name (nobody would check it)."""
+    f.copy(f["/values/main"], "/values/extra")
+
+
 @pytest.fixture(scope="module")
 def semantic(small_build, small_tables, tmp_path_factory):
     src = Path(small_build.path)
@@ -433,16 +462,17 @@ def semantic(small_build, small_tables, tmp_path_factory):
         return fn
 
     edits = {
-        "finite V nan": ("finite", _set("/value/V", nan_at)),
-        "finite V inf": ("finite", _set("/value/V", inf_at)),
+        "finite V nan": ("finite", _set("/values/main/V", nan_at)),
+        "finite V inf": ("finite", _set("/values/main/V", inf_at)),
         "finite levels": ("finite", _set("/controls/levels", nan_at)),
-        "finite points": ("finite", _set("/cloud/points", nan_at)),
-        "finite controls": ("finite", _set("/cloud/controls", nan_at)),
-        "finite cost": ("finite", _set("/cloud/cost", inf_at)),
-        "finite paths": ("finite", _set("/cloud/paths", nan_at)),
-        "bounds controls speed": ("bounds", _set("/cloud/controls", over(1))),
-        "bounds controls turn": ("bounds", _set("/cloud/controls", over(0))),
-        "bounds controls below": ("bounds", _set("/cloud/controls", lambda a: (a.__setitem__((0, 0, 1), -1.0), a)[1])),
+        "finite points": ("finite", _set("/clouds/main/points", nan_at)),
+        "finite controls": ("finite", _set("/clouds/main/controls", nan_at)),
+        "finite cost": ("finite", _set("/clouds/main/cost", inf_at)),
+        "finite paths": ("finite", _set("/clouds/main/paths", nan_at)),
+        "bounds controls speed": ("bounds", _set("/clouds/main/controls", over(1))),
+        "bounds controls turn": ("bounds", _set("/clouds/main/controls", over(0))),
+        "bounds controls below": ("bounds", _set("/clouds/main/controls",
+                                                 lambda a: (a.__setitem__((0, 0, 1), -1.0), a)[1])),
         "bounds levels": ("bounds", _set("/controls/levels", over(1))),
         "fallback controls nan": ("fallback", _set("/runtime/fallback_controls", nan_at)),
         "fallback controls bounds": ("fallback", _set("/runtime/fallback_controls", over(1))),
@@ -450,31 +480,58 @@ def semantic(small_build, small_tables, tmp_path_factory):
         "fallback point nan": ("fallback", _set("/runtime/fallback_point", nan_at)),
         "fallback point shape": ("fallback", _set("/runtime/fallback_point", lambda a: np.append(a, 0.0))),
         "fallback point 2d": ("fallback", _set("/runtime/fallback_point", lambda a: a[None])),
-        "segments 0": ("segments", _attr("/cloud", "segments", 0)),
-        "segments -1": ("segments", _attr("/cloud", "segments", -1)),
-        "segments 3 (controls have 2)": ("segments", _attr("/cloud", "segments", 3)),
-        "segments float": ("segments", _attr("/cloud", "segments", 2.0)),
-        "segments string": ("segments", _attr("/cloud", "segments", "2")),
-        "shape grid": ("shape", _attr("/value", "shape", np.array([31, 31, 15]))),
-        "shape cost": ("shape", _set("/cloud/cost", lambda a: a[:-1])),
-        "shape paths": ("shape", _set("/cloud/paths", lambda a: a[:, :, :2])),
+        "segments 0": ("segments", _attr("/clouds/main", "segments", 0)),
+        "segments -1": ("segments", _attr("/clouds/main", "segments", -1)),
+        "segments 3 (controls have 2)": ("segments", _attr("/clouds/main", "segments", 3)),
+        "segments float": ("segments", _attr("/clouds/main", "segments", 2.0)),
+        "segments string": ("segments", _attr("/clouds/main", "segments", "2")),
+        "shape grid": ("shape", _attr("/values/main", "shape", np.array([31, 31, 15]))),
+        "shape grid axes": ("shape", _attr("/values/main", "state_axes", json.dumps([0, 1]))),
+        "shape cost": ("shape", _set("/clouds/main/cost", lambda a: a[:, :-1])),
+        "shape cost slices": ("shape", _set("/clouds/main/cost", lambda a: np.concatenate([a, a]))),
+        "shape paths": ("shape", _set("/clouds/main/paths", lambda a: a[..., :2])),
+        "shape points slices": ("shape", _set("/clouds/main/points", lambda a: np.concatenate([a, a]))),
+        "slices points": ("slices", _attr("/clouds/main", "slice_points", json.dumps([2]))),
+        "slices not json": ("slices", _attr("/clouds/main", "slice_points", "[")),
+        "slices bounds": ("slices", _attr("/clouds/main", "slice_lower", json.dumps([0.0]))),
+        "slices axes": ("slices", _attr("/clouds/main", "slice_axes", json.dumps([2]))),
+        "manifest not json": ("manifest", _attr("/", "manifest_json", "{")),
+        "manifest default": ("manifest", _attr("/", "manifest_json", json.dumps(
+            {"clouds": {"main": {}}, "values": {"main": {}}, "default": {"cloud": "x", "value": "main"}}))),
+        "manifest name": ("manifest", _attr("/", "manifest_json", json.dumps(
+            {"clouds": {"../main": {}}, "values": {"main": {}}, "default": {"cloud": "../main", "value": "main"}}))),
+        "manifest slices": ("manifest", _manifest(lambda m: m["clouds"]["main"].__setitem__("slices", 2))),
+        "manifest shape": ("manifest", _manifest(lambda m: m["values"]["main"].__setitem__("shape", [1, 2, 3]))),
+        "manifest extra table": ("manifest", _extra_value),
+        "manifest runtime cloud": ("manifest", _attr("/runtime", "cloud", "other")),
         "model unknown": ("model", _attr("/model", "name", "submarine")),
         "model parameters": ("model", _attr("/model", "parameters_json", json.dumps({"max_speed_mps": -1.0}))),
         "model parameter names": ("model", _attr("/model", "parameters_json", json.dumps({"warp": 9}))),
         "model states": ("model", _attr("/model", "state_names", json.dumps(["x", "y", "psi"]))),
+        "model symmetry": ("model", _attr("/model", "symmetry_json", json.dumps(
+            {"kind": "se2", "pose_axes": [1, 0, 2], "velocity_axes": []}))),
+        "model disturbance": ("model", _attr("/model", "disturbance_names", json.dumps(["current_x"]))),
         "layout state_names": ("layout", _attr("/model", "state_names", "not json")),
         "invariance": ("invariance", _attr("/model", "invariance", "translation")),
         "attributes budget": ("attributes", _attr("/runtime", "budget_us", -5.0)),
         "attributes budget nan": ("attributes", _attr("/runtime", "budget_us", np.nan)),
         "attributes chunk": ("attributes", _attr("/runtime", "chunk_size", 0)),
-        "attributes delta": ("attributes", _attr("/cloud", "delta_s", 0.0)),
+        "attributes delta": ("attributes", _attr("/clouds/main", "delta_s", 0.0)),
+        "attributes time": ("attributes", _both(_attr("/clouds/main", "time_s", -1.0),
+                                                _manifest(lambda m: m["clouds"]["main"].__setitem__("time_s", -1.0)))),
+        "attributes selection": ("attributes", _attr("/clouds/main", "selection", "average")),
         "attributes margin": ("attributes", _attr("/runtime", "obstacle_margin_m", -1.0)),
-        "attributes v_max": ("attributes", _attr("/value", "v_max", np.inf)),
-        "attributes target": ("attributes", _attr("/value", "target_json", "{")),
-        "grid lower": ("grid", _attr("/value", "lower", np.array([-np.inf, -8.0, -np.pi]))),
-        "grid upper<lower": ("grid", _attr("/value", "upper", np.array([-100.0, 8.0, np.pi]))),
+        "attributes v_max": ("attributes", _attr("/values/main", "v_max", np.inf)),
+        "attributes target": ("attributes", _attr("/values/main", "target_json", "{")),
+        "attributes kind": ("attributes", _attr("/values/main", "kind", "other")),
+        "attributes dp_model": ("attributes", _attr("/values/main", "dp_model_json", json.dumps([1]))),
+        "grid lower": ("grid", _attr("/values/main", "lower", np.array([-np.inf, -8.0, -np.pi]))),
+        "grid upper<lower": ("grid", _attr("/values/main", "upper", np.array([-100.0, 8.0, np.pi]))),
+        "grid state_axes": ("grid", _both(_attr("/values/main", "state_axes", json.dumps([0, 2, 1])),
+                                          _manifest(lambda m: m["values"]["main"].__setitem__("state_axes", [0, 2, 1])))),
         "format": ("format", _attr("/", "format", "other")),
-        "schema_version": ("schema_version", _attr("/", "schema_version", 2)),
+        "schema_version": ("schema_version", _attr("/", "schema_version", 1)),
+        "schema_version 3": ("schema_version", _attr("/", "schema_version", 3)),
     }
     cases, expect = {}, {}
     for i, (name, (check, edit)) in enumerate(edits.items()):
@@ -697,7 +754,7 @@ def test_refusals_allocate_less_than_twice_the_file(structural, matrix):
     cases, _ = structural
     _, sealed, _ = matrix
     paths = [cases[n] for n in ("size-huge-declared", "size-huge-2d", "storage-declared-beyond-stored")]
-    paths += [sealed["data-bytes /value/V"], sealed["data-bytes /runtime/fallback_point"]]
+    paths += [sealed["data-bytes /values/main/V"], sealed["data-bytes /runtime/fallback_point"]]
     for p in paths:
         tracemalloc.start()
         try:

@@ -46,7 +46,7 @@ def test_inspect_json_reports_build_seconds(small_build):
     r = cli("inspect", "--json", small_build.path)
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
-    assert s["build"]["seconds"] > 0 and s["schema_version"] == 1
+    assert s["build"]["seconds"] > 0 and s["schema_version"] == 2
     assert s["cloud"]["hausdorff_estimate"] <= s["cloud"]["hausdorff_bound"]
     text = cli("inspect", small_build.path).stdout
     assert "Hausdorff" in text and "sweeps" in text

@@ -46,7 +46,7 @@ def test_sharded_dp_equals_single_device(n, small_config_text):
 
 @pytest.mark.slow
 def test_fine_build_on_two_forced_devices_equals_one(tmp_path):
-    """The issue's check: the fine grid built on 2 forced CPU devices gives the same /value/V
+    """The issue's check: the fine grid built on 2 forced CPU devices gives the same /values/main/V
     (relative difference <= 1e-5) as the single-device build. `pytest -m slow`."""
     import h5py
     import numpy as np
@@ -60,5 +60,5 @@ def test_fine_build_on_two_forced_devices_equals_one(tmp_path):
         assert r.returncode == 0, r.stderr[-2000:]
         assert json.loads(r.stdout)["build"]["devices"] == n
         with h5py.File(out) as f:
-            outs[n] = f["/value/V"][()]
+            outs[n] = f["/values/main/V"][()]
     assert np.abs(outs[1] - outs[2]).max() <= 1e-5 * np.abs(outs[1]).max()

@@ -12,15 +12,20 @@ Reading verifies in layers (docs/artifact_schema.md, "Checks, in order"):
    storage, no filters, contiguous or compact storage that holds exactly the declared
    bytes inside the file, plain numeric types, bounded attributes, fixed-length strings
    only (libhdf5's global-heap parser is never reached);
-4. the schema: format, schema_version, required groups/attributes/datasets, the structure
-   digest (every group and dataset, their types and shapes), every shape against the
-   symbols of the layout (n, m, grid, K, N, S);
-5. the content: every dataset against its SHA-256, the attribute digest, the config digest.
+4. the schema: format, schema_version (2; a v1 file is refused with a rebuild message),
+   the manifest of named tables, required groups/attributes/datasets, the structure digest
+   (every group and dataset, their types and shapes), every shape against the symbols of
+   the layout (n, m; per cloud P, N, K, S; per value table its grid);
+5. the content: the attribute digest, the config digest, every dataset against its SHA-256.
 
-The bytes HDF5 parses are the bytes that were hashed (the in-memory copy), so a file
-changed after the check cannot slip unverified metadata into the parser. Dataset arrays
-are read-only views of those bytes (libhdf5 parses metadata only), so a load holds about
-one file size in memory, whatever it refuses.
+Eager mode (the default): the bytes HDF5 parses are the bytes that were hashed (the
+in-memory copy), so a file changed after the check cannot slip unverified metadata into the
+parser. Dataset arrays are read-only views of those bytes (libhdf5 parses metadata only),
+so a load holds about one file size in memory, whatever it refuses.
+
+Lazy mode (``lazy=True``): the seal is checked by streaming the file, which is then mapped
+read-only; libhdf5 gets only blocks that match digests taken in the streaming pass, and each
+dataset is a zero-copy view of the map checked against its SHA-256 on its first access.
 """
 
 from __future__ import annotations
@@ -30,7 +35,9 @@ import io as _io
 import json
 import math
 import os
+import mmap
 import stat
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -38,12 +45,12 @@ import h5py
 import numpy as np
 
 from asmpc.artifacts_schema import seal as _seal
-from asmpc.artifacts_schema.layout import (ATTRIBUTES, DATASETS, FORMAT, OPTIONAL_DATASETS, SCHEMA_VERSION,
-                                           LayoutProblem, check_shapes)
+from asmpc.artifacts_schema.layout import (FORMAT, SCHEMA_VERSION, LayoutProblem, check_shapes, check_tree,
+                                           dataset_units, parse_manifest, required_attributes, required_datasets)
 
 #: largest artifact read (bytes); ``ASMPC_MAX_ARTIFACT_BYTES`` overrides it
 DEFAULT_MAX_BYTES = 4 << 30
-MAX_OBJECTS = 256          # groups + datasets in one file (the writer makes about 20)
+MAX_OBJECTS = 2048         # groups + datasets in one file (the writer makes 8 per cloud, 3 per value table, ~10 more)
 MAX_DEPTH = 8
 MAX_ATTRIBUTES = 256       # per object
 MAX_ATTRIBUTE_BYTES = 1 << 20
@@ -207,7 +214,7 @@ def write_artifact(path, datasets: dict, attrs: dict, *, signing_key=None, verif
                 arr = np.asarray(arr)
                 ds = f.create_dataset(dpath, data=arr)   # contiguous, uncompressed
                 ds.attrs["sha256"] = _attr_value(dataset_digest(arr))
-                ds.attrs["units"] = _attr_value({**DATASETS, **OPTIONAL_DATASETS}.get(dpath, ("", "", "", ""))[2])
+                ds.attrs["units"] = _attr_value(dataset_units(dpath))
             f.attrs["format"] = _attr_value(FORMAT)
             f.attrs["schema_version"] = SCHEMA_VERSION
             f.attrs["structure_sha256"] = _attr_value(_file_structure_digest(f))
@@ -251,6 +258,7 @@ class Artifact:
     datasets: dict = field(repr=False)
     attrs: dict = field(repr=False)
     signed_by: str | None = None        # key id (hex) when verified against trusted keys
+    lazy: bool = False                  # datasets checked on first access (read_artifact(lazy=True))
 
     def attr(self, group: str, name: str):
         return self.attrs[group][name]
@@ -346,11 +354,13 @@ def read_file_bytes(path, max_bytes=None) -> bytearray:
 _HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 
 
-def check_superblock(path, raw) -> None:
+def check_superblock(path, raw, size: int | None = None) -> None:
     """Bytes-level check, before libhdf5: the HDF5 superblock starts right after the seal
     header, with that header as its user block, and the file ends where HDF5 says it ends
-    (nothing appended)."""
+    (nothing appended). ``raw``: the file's bytes (at least its first 560); ``size``: the
+    file size (default ``len(raw)``)."""
     import struct
+    size = len(raw) if size is None else size
     ub = _seal.HEADER_BYTES
     sb = bytes(raw[ub:ub + 48])
     if len(sb) < 48 or sb[:8] != _HDF5_SIGNATURE:
@@ -368,9 +378,9 @@ def check_superblock(path, raw) -> None:
         raise ArtifactError(path, "superblock", f"HDF5 offsets of {offsets} bytes; artifacts use 8")
     if base != ub:
         raise ArtifactError(path, "superblock", f"HDF5 base address {base}, expected {ub} (the seal header)")
-    if eof != len(raw):
-        raise ArtifactError(path, "superblock", f"HDF5 says the file ends at byte {eof}; it has {len(raw)} "
-                                                f"({'bytes appended' if eof < len(raw) else 'truncated'})")
+    if eof != size:
+        raise ArtifactError(path, "superblock", f"HDF5 says the file ends at byte {eof}; it has {size} "
+                                                f"({'bytes appended' if eof < size else 'truncated'})")
 
 
 def _check_dataset(path, name, dsid, file_bytes, cap) -> tuple:
@@ -486,15 +496,27 @@ def _walk(path, f, file_bytes, cap):
     return groups, datasets
 
 
-def read_artifact(path, *, trusted_keys=None, max_bytes=None) -> Artifact:
+def read_artifact(path, *, trusted_keys=None, max_bytes=None, lazy: bool = False) -> Artifact:
     """Verify and load an artifact; raises :class:`ArtifactError` naming the check.
 
     ``trusted_keys``: Ed25519 public keys (PEM/raw files or bytes, or key objects); when
     given (even empty), only artifacts signed by one of them are accepted. ``max_bytes``
     caps the file size (default ``ASMPC_MAX_ARTIFACT_BYTES`` or 4 GiB).
+
+    ``lazy=False`` (the default): the whole file is read once into memory, verified, and
+    HDF5 parses those hashed bytes; every dataset is checked against its SHA-256 before
+    this returns. ``lazy=True``: the seal is verified by streaming the file (bounded
+    memory), the file is memory-mapped read-only, libhdf5 parses metadata only from blocks
+    re-checked against digests taken in that same streaming pass, and the datasets are
+    zero-copy views of the map, each checked against its SHA-256 on its *first access*
+    (``Artifact.datasets`` is then a lazy mapping that raises :class:`ArtifactError`
+    ``digest`` there). A file modified on disk while loaded is caught at a dataset's first
+    access, not after (docs/artifact_schema.md, "Lazy reading").
     """
     path = Path(path)
     cap = _max_bytes(max_bytes)
+    if lazy:
+        return _read_lazy(path, cap, trusted_keys)
     raw = read_file_bytes(path, cap)
     try:
         s = _seal.verify_bytes(raw, trusted_keys)
@@ -507,7 +529,10 @@ def read_artifact(path, *, trusted_keys=None, max_bytes=None) -> Artifact:
         raise ArtifactError(path, "readable", f"not a readable HDF5 file: {type(e).__name__}: {e}") from None
     try:
         with f:
-            attrs, datasets = _read_verified(path, f, raw, cap)
+            attrs, found = _read_verified(path, f, len(raw), cap)
+            datasets = {}
+            for dpath, (ds, shape, dattrs) in found.items():
+                datasets[dpath] = _verified_array(path, dpath, _dataset_array(path, dpath, ds, shape, raw), dattrs)
     except ArtifactError:
         raise
     except MemoryError:
@@ -519,8 +544,32 @@ def read_artifact(path, *, trusted_keys=None, max_bytes=None) -> Artifact:
     return Artifact(str(path), sha, datasets, attrs, s.key_id.hex() if (trusted_keys is not None) else None)
 
 
-def _read_verified(path, f, raw, cap):
-    groups, dsets = _walk(path, f, len(raw), cap)
+def _dataset_array(path, dpath, ds, shape, buf):
+    """A dataset's array: a view of ``buf`` (the verified bytes or the map) for contiguous
+    storage (bounds checked in _check_dataset), read through libhdf5 when compact or empty."""
+    off = ds.id.get_offset() if ds.id.get_create_plist().get_layout() == h5py.h5d.CONTIGUOUS else None
+    try:
+        if off is not None and math.prod(shape) > 0:
+            return np.frombuffer(buf, dtype=ds.dtype, count=math.prod(shape), offset=off).reshape(shape)
+        return ds[()]          # compact (small, inside the object header) or empty
+    except (OSError, ValueError) as e:
+        raise ArtifactError(path, "readable", f"dataset {dpath} cannot be read: {e}") from None
+
+
+def _verified_array(path, dpath, arr, dattrs):
+    if dataset_digest(arr) != dattrs.get("sha256", ""):
+        raise ArtifactError(path, "digest", f"dataset {dpath} does not match its SHA-256 (corrupted or tampered)")
+    if isinstance(arr, np.ndarray):
+        if not arr.flags.aligned:
+            arr = arr.copy()
+        arr.setflags(write=False)
+    return arr
+
+
+def _read_verified(path, f, file_bytes, cap):
+    """The schema and attribute checks (layers 3-5 less the dataset digests); returns
+    ({group: attrs}, {dataset path: (h5py.Dataset, shape, attrs)})."""
+    groups, dsets = _walk(path, f, file_bytes, cap)
     root = groups["/"]
     structure = _structure_items(list(groups), {k: (v[0].dtype.str, v[1]) for k, v in dsets.items()})
     fmt = root.get("format", "")
@@ -529,42 +578,31 @@ def _read_verified(path, f, raw, cap):
     ver = root.get("schema_version", None)
     if not isinstance(ver, int) or isinstance(ver, bool) or ver != SCHEMA_VERSION:
         raise ArtifactError(path, "schema_version",
-                            f"schema_version is {ver!r}; this runtime reads version {SCHEMA_VERSION} only")
-    for group, names in ATTRIBUTES.items():
+                            f"schema_version is {ver!r}: rebuild it with asmpc-build "
+                            f"(this runtime reads schema {SCHEMA_VERSION})")
+    if "manifest_json" not in root:
+        raise ArtifactError(path, "layout", "attribute /@manifest_json is missing")
+    try:
+        manifest = parse_manifest(root["manifest_json"])
+    except LayoutProblem as e:
+        raise ArtifactError(path, e.check, e.detail) from None
+    for group, names in required_attributes(manifest).items():
         if group not in groups:
             raise ArtifactError(path, "layout", f"group {group} is missing")
         for k in names:
             if k not in groups[group]:
                 raise ArtifactError(path, "layout", f"attribute {group}@{k} is missing")
-    for dpath in DATASETS:
+    for dpath in required_datasets(manifest):
         if dpath not in dsets:
             raise ArtifactError(path, "layout", f"dataset {dpath} is missing")
     if _structure_digest(structure) != root["structure_sha256"]:
         raise ArtifactError(path, "digest", "the groups and datasets in the file do not match structure_sha256 "
                                             "(objects added, removed, retyped or reshaped)")
     try:
-        check_shapes(groups, {k: v[1] for k, v in dsets.items()})
+        check_tree(manifest, groups, dsets)
+        check_shapes(groups, {k: v[1] for k, v in dsets.items()}, manifest)
     except LayoutProblem as e:
         raise ArtifactError(path, e.check, e.detail) from None
-    datasets = {}
-    for dpath, (ds, shape, dattrs) in dsets.items():
-        want = dattrs.get("sha256", "")
-        off = ds.id.get_offset() if ds.id.get_create_plist().get_layout() == h5py.h5d.CONTIGUOUS else None
-        try:
-            if off is not None and math.prod(shape) > 0:
-                # a view of the verified bytes (bounds checked in _check_dataset): no second copy
-                arr = np.frombuffer(raw, dtype=ds.dtype, count=math.prod(shape), offset=off).reshape(shape)
-            else:
-                arr = ds[()]          # compact (small, inside the object header) or empty
-        except (OSError, ValueError) as e:
-            raise ArtifactError(path, "readable", f"dataset {dpath} cannot be read: {e}") from None
-        if dataset_digest(arr) != want:
-            raise ArtifactError(path, "digest", f"dataset {dpath} does not match its SHA-256 (corrupted or tampered)")
-        if isinstance(arr, np.ndarray):
-            if not arr.flags.aligned:
-                arr = arr.copy()
-            arr.setflags(write=False)
-        datasets[dpath] = arr
     items = {}
     for name, a in list(groups.items()) + [(k, v[2]) for k, v in dsets.items()]:
         for k, v in a.items():
@@ -575,4 +613,212 @@ def _read_verified(path, f, raw, cap):
     cfg = root["config_toml"]
     if not isinstance(cfg, str) or hashlib.sha256(cfg.encode()).hexdigest() != root["config_sha256"]:
         raise ArtifactError(path, "digest", "config_toml does not match config_sha256")
-    return groups, datasets
+    return groups, dsets
+
+
+# --- lazy reading ------------------------------------------------------------------------
+
+#: block size of the digests taken while streaming (lazy mode): libhdf5 sees only blocks
+#: that match them
+LAZY_BLOCK_BYTES = 4096
+
+
+class _FileChanged(OSError):
+    """A block read for libhdf5 no longer matches the bytes the seal verified."""
+
+
+def _block_digest(b) -> bytes:
+    return hashlib.blake2b(b, digest_size=16).digest()
+
+
+def _open_regular(path, cap):
+    """(fd, size) of a regular file under the cap, opened without blocking (as read_file_bytes)."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise ArtifactError(path, "exists", "no such file") from None
+    except OSError as e:
+        raise ArtifactError(path, "exists", f"cannot stat: {e.strerror or e}") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise ArtifactError(path, "regular", f"{_kind(st.st_mode)}, not a regular file")
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
+    except OSError as e:
+        raise ArtifactError(path, "readable", f"cannot open: {e.strerror or e}") from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise ArtifactError(path, "regular", f"{_kind(st.st_mode)}, not a regular file")
+        if st.st_size > cap:
+            raise ArtifactError(path, "size", f"{st.st_size} bytes, over the {cap}-byte cap (ASMPC_MAX_ARTIFACT_BYTES)")
+    except BaseException:
+        os.close(fd)
+        raise
+    return fd, st.st_size
+
+
+def _stream_seal(path, fd, size, trusted_keys):
+    """Verify the seal reading the file in 1 MiB chunks; returns (Seal, whole-file SHA-256,
+    per-block digests of the bytes that were hashed)."""
+    head = os.pread(fd, _seal.HEADER_BYTES, 0)
+    try:
+        s = _seal.parse_header(head)
+        if trusted_keys is not None:
+            _seal.verify_signature(head, s, trusted_keys)
+    except _seal.SealError as e:
+        raise ArtifactError(path, e.check, e.detail) from None
+    have = size - _seal.HEADER_BYTES
+    if have != s.payload_bytes:
+        raise ArtifactError(path, "file_digest", f"payload is {have} bytes, the seal says {s.payload_bytes} "
+                                                 f"({'truncated' if have < s.payload_bytes else 'bytes added'})")
+    whole, payload = hashlib.sha256(), hashlib.sha256()
+    blocks = []
+    chunk = 256 * LAZY_BLOCK_BYTES
+    off = 0
+    while off < size:
+        b = os.pread(fd, min(chunk, size - off), off)
+        if not b:
+            break
+        whole.update(b)
+        if off + len(b) > _seal.HEADER_BYTES:
+            payload.update(memoryview(b)[max(0, _seal.HEADER_BYTES - off):])
+        mv = memoryview(b)
+        blocks += [_block_digest(mv[i:i + LAZY_BLOCK_BYTES]) for i in range(0, len(b), LAZY_BLOCK_BYTES)]
+        off += len(b)
+    if off != size or os.pread(fd, 1, size):
+        raise ArtifactError(path, "size", "the file changed size while it was read")
+    if payload.digest() != s.payload_sha256:
+        raise ArtifactError(path, "file_digest", "the file does not match the SHA-256 in its seal (corrupted or edited)")
+    return s, whole.hexdigest(), blocks
+
+
+class _VerifiedMap(_io.RawIOBase):
+    """A read-only file over a memory map for h5py's ``fileobj`` driver: every byte handed
+    to libhdf5 comes from a private copy of a block that matched its digest from the
+    streaming pass (metadata only: dataset data is never read through it)."""
+
+    def __init__(self, mm, blocks):
+        self._m, self._blocks, self._p = mm, blocks, 0
+        self._cache: dict[int, bytes] = {}
+        self.changed = False
+
+    def readable(self):
+        return True
+
+    def seekable(self):
+        return True
+
+    def seek(self, off, whence=0):
+        base = {0: 0, 1: self._p, 2: len(self._m)}[whence]
+        self._p = max(0, base + off)
+        return self._p
+
+    def tell(self):
+        return self._p
+
+    def _block(self, i) -> bytes:
+        b = self._cache.get(i)
+        if b is None:
+            b = bytes(self._m[i * LAZY_BLOCK_BYTES:(i + 1) * LAZY_BLOCK_BYTES])
+            if i >= len(self._blocks) or _block_digest(b) != self._blocks[i]:
+                self.changed = True
+                raise _FileChanged("the file changed on disk after its seal was verified")
+            self._cache[i] = b
+        return b
+
+    def pread(self, start, n) -> bytes:
+        n = max(0, min(n, len(self._m) - start))
+        out = bytearray()
+        p = start
+        while p < start + n:
+            i = p // LAZY_BLOCK_BYTES
+            b = self._block(i)
+            lo = p - i * LAZY_BLOCK_BYTES
+            take = min(len(b) - lo, start + n - p)
+            out += b[lo:lo + take]
+            p += take
+        return bytes(out)
+
+    def readinto(self, b):
+        data = self.pread(self._p, len(b))
+        b[:len(data)] = data
+        self._p += len(data)
+        return len(data)
+
+
+class LazyDatasets(Mapping):
+    """Datasets by path, each checked against its SHA-256 on its first access (then kept)."""
+
+    def __init__(self, path, loaders: dict):
+        self._path, self._loaders, self._done = path, loaders, {}
+
+    def __getitem__(self, key):
+        arr = self._done.get(key)
+        if arr is None:
+            load, dattrs = self._loaders[key]           # KeyError: no such dataset
+            arr = _verified_array(self._path, key, load(), dattrs)
+            self._done[key] = arr
+        return arr
+
+    def __iter__(self):
+        return iter(self._loaders)
+
+    def __len__(self):
+        return len(self._loaders)
+
+    def __contains__(self, key):
+        return key in self._loaders
+
+    @property
+    def verified(self) -> tuple:
+        """Paths of the datasets checked so far."""
+        return tuple(self._done)
+
+
+def _read_lazy(path, cap, trusted_keys) -> Artifact:
+    fd, size = _open_regular(path, cap)
+    try:
+        s, sha, blocks = _stream_seal(path, fd, size, trusted_keys)
+        try:
+            mm = mmap.mmap(fd, size, access=mmap.ACCESS_READ) if size else b""
+        except (OSError, ValueError) as e:
+            raise ArtifactError(path, "readable", f"cannot map the file: {e}") from None
+    except OSError as e:
+        raise ArtifactError(path, "readable", f"cannot read: {e.strerror or e}") from None
+    finally:
+        os.close(fd)
+    src = _VerifiedMap(mm, blocks)
+    try:
+        head = src.pread(0, _seal.HEADER_BYTES + 48)
+        check_superblock(path, head, size)
+        f = h5py.File(src, "r")
+    except ArtifactError:
+        raise
+    except Exception as e:  # noqa: BLE001
+        if src.changed:
+            raise ArtifactError(path, "file_digest", "the file changed on disk after its seal was verified") from None
+        raise ArtifactError(path, "readable", f"not a readable HDF5 file: {type(e).__name__}: {e}") from None
+    try:
+        with f:
+            attrs, found = _read_verified(path, f, size, cap)
+            loaders = {}
+            for dpath, (ds, shape, dattrs) in found.items():
+                contiguous = ds.id.get_create_plist().get_layout() == h5py.h5d.CONTIGUOUS and math.prod(shape) > 0
+                if contiguous:
+                    off, dt = ds.id.get_offset(), ds.dtype
+                    loaders[dpath] = ((lambda off=off, dt=dt, shape=shape:
+                                       np.frombuffer(mm, dtype=dt, count=math.prod(shape), offset=off).reshape(shape)),
+                                      dattrs)
+                else:                      # compact or empty: small, read now through the verified blocks
+                    arr = _dataset_array(path, dpath, ds, shape, mm)
+                    loaders[dpath] = ((lambda arr=arr: arr), dattrs)
+    except ArtifactError:
+        raise
+    except MemoryError:
+        raise ArtifactError(path, "size", "out of memory while reading") from None
+    except Exception as e:  # noqa: BLE001
+        if src.changed:
+            raise ArtifactError(path, "file_digest", "the file changed on disk after its seal was verified") from None
+        raise ArtifactError(path, "readable", f"{type(e).__name__}: {e}") from None
+    return Artifact(str(path), sha, LazyDatasets(path, loaders), attrs,
+                    s.key_id.hex() if (trusted_keys is not None) else None, lazy=True)

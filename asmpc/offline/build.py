@@ -22,7 +22,8 @@ from asmpc.offline._x64 import float64
 import asmpc
 from asmpc.artifacts_schema import write_artifact
 from asmpc.artifacts_schema.io import check_writable, remove_stale_temporaries
-from asmpc.offline.cloud import Cloud, build_cloud, hausdorff_distance, integrate_sequences
+from asmpc.offline.cloud import (Cloud, SlicedCloud, build_cloud, build_sliced_cloud, hausdorff_distance,
+                                 integrate_sequences, middle_slice)
 from asmpc.models import QuadraticRunningCost
 from asmpc.offline.horizon import solve_finite_horizon, terminal_quadratic
 from asmpc.offline.value import (GridTooLarge, ValueSolution, choose_method, estimate_bytes, problem_from_config,
@@ -41,13 +42,14 @@ class BuildResult:
     path: str
     sha256: str
     seconds: float
-    cloud: Cloud
+    cloud: Cloud                 # slice 0 of the default cloud (the whole cloud of a model without velocity axes)
     value: ValueSolution
     cloud_seconds: float
     epsilon: float
     hausdorff_bound: float
-    hausdorff_estimate: float
+    hausdorff_estimate: float    # on the middle slice
     reference_points: int
+    clouds: dict = dataclasses.field(default_factory=dict)    # name -> SlicedCloud
 
 
 class _Progress:
@@ -71,11 +73,27 @@ class _Progress:
             self.bar.close()
 
 
-def build_cloud_for(cfg, levels=None, resolution=None) -> Cloud:
+def slice_initial_states(cfg) -> np.ndarray:
+    """(P, n) initial states of the cloud's slices: pose axes at 0, velocity axes on the
+    slice grid (row-major, np.ravel_multi_index order); one zero state without velocity axes."""
+    n = len(cfg.model.state_names)
+    vel = cfg.velocity_axes if cfg.cloud.slice_points else ()
+    grid = cfg.cloud.slice_states()
+    x0 = np.zeros((grid.shape[0], n))
+    for j, a in enumerate(vel):
+        x0[:, a] = grid[:, j]
+    return x0
+
+
+def build_cloud_for(cfg, levels=None, resolution=None, initial_states=None, middle=None) -> SlicedCloud:
+    """The merged cloud of ``cfg`` over its slices (or over ``initial_states`` (P, n))."""
     h = cfg.horizon
     lv = cfg.control_set(levels)
     res = cfg.cloud.merge_resolution if resolution is None else resolution
-    return build_cloud(cfg.model, cfg.cost, lv, h.segments, h.delta_s, h.substeps_per_segment, res)
+    x0 = slice_initial_states(cfg) if initial_states is None else np.asarray(initial_states, float)
+    mid = (middle_slice(cfg.cloud.slice_points) if initial_states is None else 0) if middle is None else middle
+    return build_sliced_cloud(cfg.model, cfg.cost, lv, h.segments, h.delta_s, h.substeps_per_segment, res, x0,
+                              middle=mid, merge=cfg.cloud.merge)
 
 
 def prepare_output(out) -> None:
@@ -112,16 +130,25 @@ def build_tables(cfg: VehicleConfig, out: str | os.PathLike, *, progress: bool =
     prepare_output(out)
     t0 = time.perf_counter()
     h = cfg.horizon
-    say(f"cloud: {np.prod(cfg.control_levels)}^{h.segments} sequences over Δ = {h.delta_s} s")
-    cloud = build_cloud_for(cfg)
-    ref = build_cloud_for(cfg, cfg.cloud.reference_levels, tuple(r / 2 for r in cfg.cloud.merge_resolution))
+    x0 = slice_initial_states(cfg)
+    P = len(x0)
+    mid = middle_slice(cfg.cloud.slice_points)
+    say(f"cloud: {np.prod(cfg.control_levels)}^{h.segments} sequences over Δ = {h.delta_s} s"
+        + (f", from {P} initial velocities" if P > 1 else ""))
+    sliced = build_cloud_for(cfg)
+    # the Hausdorff estimate: the middle slice against a denser reference cloud from the same start
+    ref = build_cloud_for(cfg, cfg.cloud.reference_levels, tuple(r / 2 for r in cfg.cloud.merge_resolution),
+                          initial_states=x0[mid:mid + 1])
     eps = cfg.control_epsilon()
     bound = eps * h.delta_s * float(np.exp(cfg.model.lipschitz_x() * h.delta_s))
-    d_h = hausdorff_distance(cloud.points, ref.points, cfg.model.heading_axes, cfg.cloud.heading_scale_m)
+    d_h = hausdorff_distance(sliced.points[mid], ref.points[0], cfg.model.heading_axes, cfg.cloud.heading_scale_m)
     fb_seq = np.tile(np.asarray(cfg.runtime.fallback_control, float), (h.segments, 1))[None]
-    fb_paths, _ = integrate_sequences(cfg.model, cfg.cost, fb_seq, h.segment_s, h.substeps_per_segment)
+    # the fallback end state from the first slice's start (the unicycle: the origin)
+    fb_paths, _ = integrate_sequences(cfg.model, cfg.cost, fb_seq, h.segment_s, h.substeps_per_segment,
+                                      initial_states=x0[:1])
     t_cloud = time.perf_counter() - t0
-    say(f"cloud: {len(cloud.cost)} points after merging ({t_cloud:.1f} s); "
+    N = sliced.points.shape[1]
+    say(f"cloud: {N} points per slice after merging, {P} slice(s) ({t_cloud:.1f} s); "
         f"Hausdorff estimate {d_h:.3f} vs bound {bound:.3f}")
 
     problem = problem_from_config(cfg)
@@ -132,16 +159,17 @@ def build_tables(cfg: VehicleConfig, out: str | os.PathLike, *, progress: bool =
         if cfg.value.horizon_s is None:
             value = solve_value(problem, devices=devices, progress=bar)
         else:
-            fh = solve_finite_horizon(problem, terminal_quadratic(cfg.value.grid, cfg.terminal_weights),
-                                      cfg.value.horizon_s, h.delta_s)
+            tw = tuple(cfg.terminal_weights[a] for a in cfg.value_state_axes)
+            fh = solve_finite_horizon(problem, terminal_quadratic(cfg.value.grid, tw), cfg.value.horizon_s, h.delta_s)
             horizon_tables = fh
             sweeps = int(round(cfg.value.horizon_s / cfg.value.dt_s))
             value = ValueSolution(V=fh.V[-2], iterations=sweeps, residual=0.0, converged=True,
                                   seconds=fh.seconds, stencil_seconds=0.0, devices=1,
                                   peak_bytes_estimate=estimate_bytes(problem), method=choose_method(problem))
         if cfg.backward is not None:
-            bp = dataclasses.replace(problem, running_cost=QuadraticRunningCost(1.0, (0.0,) * len(cfg.model.state_names),
-                                                                                 (0.0,) * len(cfg.model.control_names)),
+            dm = problem.model
+            bp = dataclasses.replace(problem, running_cost=QuadraticRunningCost(1.0, (0.0,) * len(dm.state_names),
+                                                                                 (0.0,) * len(dm.control_names)),
                                      target=cfg.backward.target)
             # solved to convergence and thresholded afterwards: capping the DP at the horizon
             # would blend "unreachable" into the values at the frontier
@@ -152,8 +180,8 @@ def build_tables(cfg: VehicleConfig, out: str | os.PathLike, *, progress: bool =
         raise BuildError(f"{cfg.source}: {e}") from None
     finally:
         bar.close()
-    say(f"value: grid {cfg.value.grid.shape}, {value.iterations} sweeps, residual {value.residual:.2e} "
-        f"({'converged' if value.converged else 'NOT converged'}), {value.seconds:.1f} s")
+    say(f"value: grid {cfg.value.grid.shape} over {cfg.value.state} state, {value.iterations} sweeps, residual "
+        f"{value.residual:.2e} ({'converged' if value.converged else 'NOT converged'}), {value.seconds:.1f} s")
     if not value.converged and not getattr(cfg.value, "allow_unconverged", False):
         raise BuildError(f"{cfg.source}: value.max_iterations = {cfg.value.max_iterations}: expected enough sweeps "
                          f"to converge (residual {value.residual:.2e} > value.tolerance = {cfg.value.tolerance:g} "
@@ -161,36 +189,60 @@ def build_tables(cfg: VehicleConfig, out: str | os.PathLike, *, progress: bool =
                          f"or set value.allow_unconverged = true to write the tables anyway")
     seconds = time.perf_counter() - t0
     m = cfg.model
+    sym = m.symmetry
+    cname, vname = "main", "main"
+    cg, vg = f"/clouds/{cname}", f"/values/{vname}"
+    slice_axes = list(cfg.velocity_axes) if cfg.cloud.slice_points else []
+    state_axes = list(cfg.value_state_axes)
+    manifest = {"clouds": {cname: {"slices": P, "slice_axes": slice_axes, "time_s": h.delta_s}},
+                "values": {vname: {"state_axes": state_axes, "shape": [int(x) for x in cfg.value.grid.shape]}},
+                "default": {"cloud": cname, "value": vname}}
+    dm = problem.model
     grid_attrs = cfg.value.grid.to_attrs()
+    dp_cost = problem.running_cost
     attrs = {
         "/": {"asmpc_version": asmpc.__version__, "created": datetime.now(timezone.utc).isoformat(),
               "config_toml": cfg.text, "config_sha256": cfg.sha256,
-              "config_canonical_sha256": cfg.canonical_sha256},
+              "config_canonical_sha256": cfg.canonical_sha256,
+              "manifest_json": json.dumps(manifest, sort_keys=True)},
         "/model": {"name": m.name, "parameters_json": json.dumps(m.parameters(), sort_keys=True),
                    "state_names": json.dumps(list(m.state_names)), "state_units": json.dumps(list(m.state_units)),
                    "control_names": json.dumps(list(m.control_names)),
                    "control_units": json.dumps(list(m.control_units)), "invariance": m.invariance,
-                   "heading_axes": np.asarray(m.heading_axes, np.int64)},
-        "/value": {**grid_attrs, "kind": problem.kind, "dt_s": problem.dt_s, "substeps": problem.substeps,
-                   "running_cost_json": json.dumps({"time": cfg.cost.time, "state": list(cfg.cost.state),
-                                                    "control": list(cfg.cost.control)}),
-                   "target_json": json.dumps(cfg.target.__dict__), "v_max": problem.v_max,
-                   "iterations": value.iterations, "residual": value.residual, "converged": value.converged,
-                   "tolerance": problem.tolerance, "method": value.method,
-                   "constraints_json": json.dumps(None if problem.constraints is None else
-                                                  {"obstacles": [list(o) for o in problem.constraints.obstacles],
-                                                   "lower": problem.constraints.lower,
-                                                   "upper": problem.constraints.upper}),
-                   "horizon_s": -1.0 if cfg.value.horizon_s is None else cfg.value.horizon_s,
-                   "terminal_weights": np.asarray(cfg.terminal_weights, float)},
-        "/cloud": {"delta_s": h.delta_s, "segments": h.segments, "integration_step_s": h.segment_s / h.substeps_per_segment,
-                   "merge_resolution": np.asarray(cfg.cloud.merge_resolution), "n_sequences": cloud.n_sequences,
-                   "epsilon": eps, "hausdorff_bound": bound, "hausdorff_estimate": d_h,
-                   "heading_scale_m": cfg.cloud.heading_scale_m, "reference_points": len(ref.cost),
-                   "reference_levels": np.asarray(cfg.cloud.reference_levels, np.int64)},
+                   "heading_axes": np.asarray(m.heading_axes, np.int64),
+                   "symmetry_json": json.dumps({"kind": sym.kind, "pose_axes": list(sym.pose_axes),
+                                                "velocity_axes": list(sym.velocity_axes)}),
+                   "disturbance_names": json.dumps(list(getattr(m, "disturbance_names", ())))},
+        vg: {**grid_attrs, "state_axes": json.dumps(state_axes), "kind": problem.kind, "dt_s": problem.dt_s,
+             "substeps": problem.substeps,
+             "running_cost_json": json.dumps({"time": dp_cost.time, "state": list(dp_cost.state),
+                                              "control": list(dp_cost.control)}),
+             "dp_model_json": json.dumps({"name": dm.name, "parameters": dm.parameters()}, sort_keys=True),
+             "dp_controls_levels": np.asarray(cfg.dp_levels, np.int64),
+             "target_json": json.dumps(cfg.target.__dict__), "v_max": problem.v_max,
+             "iterations": value.iterations, "residual": value.residual, "converged": value.converged,
+             "tolerance": problem.tolerance, "method": value.method,
+             "constraints_json": json.dumps(None if problem.constraints is None else
+                                            {"obstacles": [list(o) for o in problem.constraints.obstacles],
+                                             "lower": problem.constraints.lower,
+                                             "upper": problem.constraints.upper}),
+             "horizon_s": -1.0 if cfg.value.horizon_s is None else cfg.value.horizon_s,
+             "terminal_weights": np.asarray(cfg.terminal_weights, float)},
+        cg: {"delta_s": h.delta_s, "segments": h.segments, "time_s": h.delta_s,
+             "integration_step_s": h.segment_s / h.substeps_per_segment,
+             "merge_resolution": np.asarray(cfg.cloud.merge_resolution), "n_sequences": sliced.n_sequences,
+             "epsilon": eps, "hausdorff_bound": bound, "hausdorff_estimate": d_h,
+             "hausdorff_slice": mid,
+             "heading_scale_m": cfg.cloud.heading_scale_m, "reference_points": len(ref.cost[0]),
+             "reference_levels": np.asarray(cfg.cloud.reference_levels, np.int64),
+             "slice_axes": json.dumps(slice_axes), "slice_lower": json.dumps(list(cfg.cloud.slice_lower)),
+             "slice_upper": json.dumps(list(cfg.cloud.slice_upper)),
+             "slice_points": json.dumps(list(cfg.cloud.slice_points)), "selection": cfg.cloud.selection,
+             "merge": cfg.cloud.merge},
         "/runtime": {"budget_us": cfg.runtime.budget_us, "chunk_size": cfg.runtime.chunk_size,
                      "obstacle_margin_m": cfg.runtime.obstacle_margin_m,
-                     "replan_s": h.delta_s if cfg.runtime.replan_s is None else cfg.runtime.replan_s},
+                     "replan_s": h.delta_s if cfg.runtime.replan_s is None else cfg.runtime.replan_s,
+                     "cloud": cname, "value": vname, "fallback_slice": 0},
         "/controls": {"levels_per_axis": np.asarray(cfg.control_levels, np.int64)},
         "/build": {"seconds": seconds, "cloud_seconds": t_cloud, "value_seconds": value.seconds,
                    "stencil_seconds": value.stencil_seconds, "devices": value.devices,
@@ -199,25 +251,26 @@ def build_tables(cfg: VehicleConfig, out: str | os.PathLike, *, progress: bool =
                    "host": socket.gethostname(), "python": platform.python_version()},
     }
     datasets = {
-        "/value/V": value.V.astype(np.float64 if problem.dtype == "float64" else np.float32),
+        f"{vg}/V": value.V.astype(np.float64 if problem.dtype == "float64" else np.float32),
         "/controls/levels": cfg.control_set(),
-        "/cloud/points": cloud.points, "/cloud/controls": cloud.controls,
-        "/cloud/cost": cloud.cost, "/cloud/paths": cloud.paths,
-        "/runtime/fallback_controls": fb_seq[0], "/runtime/fallback_point": fb_paths[0, -1],
+        f"{cg}/points": sliced.points, f"{cg}/controls": sliced.controls,
+        f"{cg}/cost": sliced.cost, f"{cg}/paths": sliced.paths,
+        "/runtime/fallback_controls": fb_seq[0], "/runtime/fallback_point": fb_paths[0, 0, -1],
     }
     if horizon_tables is not None:
-        attrs["/value"]["kind"] = "finite_horizon"
-        attrs["/value"]["times_s"] = horizon_tables.times_s
-        datasets["/value/V_T"] = horizon_tables.V
+        attrs[vg]["kind"] = "finite_horizon"
+        attrs[vg]["times_s"] = horizon_tables.times_s
+        datasets[f"{vg}/V_T"] = horizon_tables.V
     if backward is not None:
         # converged times, +inf only where the set cannot be reached inside the grid; the
         # query thresholds (thresholding here would blend "unreachable" into the frontier)
         datasets["/backward/time_to_reach"] = np.where(backward.V >= problem.v_max, np.inf, backward.V)
         attrs["/backward"] = {"target_json": json.dumps(cfg.backward.target.__dict__),
                               "horizon_s": cfg.backward.horizon_s, "dt_s": problem.dt_s,
-                              "seconds": backward.seconds}
+                              "seconds": backward.seconds, "value": vname}
     from asmpc.online.tables import load_tables
     trusted = None if signing_key is None else [signing_key.public_key()]
     sha = write_artifact(Path(out), datasets, attrs, signing_key=signing_key,
                          verify=lambda tmp: load_tables(tmp, trusted_keys=trusted))
-    return BuildResult(str(out), sha, seconds, cloud, value, t_cloud, eps, bound, d_h, len(ref.cost))
+    return BuildResult(str(out), sha, seconds, sliced.slice(0), value, t_cloud, eps, bound, d_h, len(ref.cost[0]),
+                       clouds={cname: sliced})

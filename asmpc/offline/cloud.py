@@ -5,6 +5,14 @@ integrated from the origin of the body frame (RK4, one vectorised JAX computatio
 each end point keeps its control sequence, its running cost and its intermediate states.
 The cloud is then merged into an ε-net: end points falling in the same cell of
 ``merge_resolution`` (heading wrapped) are near-duplicates and only the cheapest is kept.
+
+A vehicle whose body velocities are state (an AUV: surge u, yaw rate r) has a cloud per
+*slice*: the same sequences integrated from each initial velocity of a slice grid (pose at
+the origin), all slices in one vectorised call (:func:`build_sliced_cloud`). Point i of
+every slice is the same control sequence, so slices can be interpolated point by point:
+the ε-net is merged once, over all slices (``merge="union"``: a sequence is kept when it is
+the cheapest of its cell in *any* slice, so every slice's kept points are an ε-net of that
+slice; ``"middle"``: the net of the middle slice alone, the same indices kept everywhere).
 """
 
 from __future__ import annotations
@@ -38,9 +46,10 @@ def control_sequences(levels: np.ndarray, segments: int) -> np.ndarray:
     return levels[idx]
 
 
-@partial(jax.jit, static_argnums=(0, 1, 3, 4))
-def _integrate(f, running_cost, controls, segment_s, substeps):
-    """Integrate every sequence; returns paths (S, n) per sequence and running costs."""
+@partial(jax.jit, static_argnums=(0, 1, 4, 5))
+def _integrate(f, running_cost, controls, x0, segment_s, substeps):
+    """Integrate every sequence from its initial state ``x0`` (B, n); returns paths (S, n)
+    per sequence and running costs."""
     n_seq, k, _ = controls.shape
     n = f.n_states
     h = segment_s / substeps
@@ -55,10 +64,10 @@ def _integrate(f, running_cost, controls, segment_s, substeps):
             return z, z[..., :n]
         return jax.lax.scan(sub, z, None, length=substeps)
 
-    z0 = jnp.zeros((n_seq, n + 1))
+    z0 = jnp.concatenate([x0, jnp.zeros((n_seq, 1), x0.dtype)], axis=-1)
     z, states = jax.lax.scan(seg, z0, jnp.swapaxes(controls, 0, 1))      # states (K, sub, N, n)
     states = states.reshape(k * substeps, n_seq, n)
-    paths = jnp.concatenate([jnp.zeros((1, n_seq, n)), states], axis=0)
+    paths = jnp.concatenate([x0[None], states], axis=0)
     return jnp.swapaxes(paths, 0, 1), z[:, n]
 
 
@@ -93,11 +102,31 @@ class _Cost:
 
 
 @float64
-def integrate_sequences(model, running_cost, controls: np.ndarray, segment_s: float, substeps: int):
-    """Paths (N, S, n) and running costs (N,) of control sequences (N, K, m) from the origin."""
+def integrate_sequences(model, running_cost, controls: np.ndarray, segment_s: float, substeps: int,
+                        initial_states=None):
+    """Paths and running costs of control sequences (N, K, m).
+
+    ``initial_states`` None: from the origin; returns paths (N, S, n) and costs (N,).
+    ``initial_states`` (P, n): every sequence from every initial state, in one vectorised
+    call; returns paths (P, N, S, n) and costs (P, N).
+    """
+    controls = np.asarray(controls, np.float64)
+    N = controls.shape[0]
+    n = len(model.state_names)
+    if initial_states is None:
+        x0 = np.zeros((N, n))
+    else:
+        init = np.asarray(initial_states, np.float64).reshape(-1, n)
+        P = init.shape[0]
+        x0 = np.repeat(init, N, axis=0)
+        controls = np.tile(controls, (P, 1, 1))
     paths, cost = _integrate(_Dynamics(model), _Cost(running_cost), jnp.asarray(controls, jnp.float64),
-                             float(segment_s), int(substeps))
-    return np.asarray(paths), np.asarray(cost)
+                             jnp.asarray(x0, jnp.float64), float(segment_s), int(substeps))
+    paths, cost = np.asarray(paths), np.asarray(cost)
+    if initial_states is not None:
+        paths = paths.reshape(P, N, *paths.shape[1:])
+        cost = cost.reshape(P, N)
+    return paths, cost
 
 
 def merge_epsilon_net(points: np.ndarray, cost: np.ndarray, resolution, heading_axes=()) -> np.ndarray:
@@ -133,6 +162,67 @@ def build_cloud(model, running_cost, levels: np.ndarray, segments: int, delta_s:
     for a in model.heading_axes:   # end headings wrapped to [-π, π); paths keep the unwrapped turn
         points[:, a] = wrap_angle(points[:, a])
     return Cloud(points=points, controls=seqs[keep], cost=cost[keep], paths=paths, n_sequences=len(seqs))
+
+
+@dataclass(frozen=True)
+class SlicedCloud:
+    """Attainable points over Δ from each slice's initial state (pose at the body-frame origin).
+
+    Shapes: points (P, N, n) (pose axes: displacement in the body frame, heading wrapped;
+    velocity axes: absolute end values), controls (N, K, m) shared by every slice, cost
+    (P, N), paths (P, N, S, n) (start included, heading unwrapped)."""
+    points: np.ndarray
+    controls: np.ndarray
+    cost: np.ndarray
+    paths: np.ndarray
+    n_sequences: int
+    initial_states: np.ndarray     # (P, n) start of each slice
+    middle: int                    # index of the middle slice
+
+    @property
+    def n_slices(self) -> int:
+        return int(self.points.shape[0])
+
+    def slice(self, p: int) -> Cloud:
+        return Cloud(points=self.points[p], controls=self.controls, cost=self.cost[p], paths=self.paths[p],
+                     n_sequences=self.n_sequences)
+
+
+def middle_slice(points_per_axis) -> int:
+    """Index (row-major) of the slice at the middle of the slice grid (0 for one slice)."""
+    pts = tuple(int(k) for k in points_per_axis)
+    if not pts:
+        return 0
+    return int(np.ravel_multi_index(tuple(k // 2 for k in pts), pts))
+
+
+@float64
+def build_sliced_cloud(model, running_cost, levels: np.ndarray, segments: int, delta_s: float,
+                       substeps_per_segment: int, merge_resolution, initial_states, middle: int = 0,
+                       merge: str = "union") -> SlicedCloud:
+    """The merged cloud for every initial state (P, n) of the slice grid (see module doc).
+
+    With one slice (P = 1, the unicycle) this is :func:`build_cloud` exactly: same points,
+    same order."""
+    init = np.asarray(initial_states, np.float64)
+    seqs = control_sequences(np.asarray(levels, float), segments)
+    paths, cost = integrate_sequences(model, running_cost, seqs, delta_s / segments, substeps_per_segment,
+                                      initial_states=init)
+    P = init.shape[0]
+    if P == 1 or merge == "middle":
+        keep = merge_epsilon_net(paths[middle, :, -1], cost[middle], merge_resolution, model.heading_axes)
+    elif merge == "union":
+        nets = [merge_epsilon_net(paths[p, :, -1], cost[p], merge_resolution, model.heading_axes) for p in range(P)]
+        keep = np.unique(np.concatenate(nets))
+        keep = keep[np.argsort(cost[middle, keep], kind="stable")]     # cheapest first on the middle slice
+    else:
+        raise ValueError(f"merge {merge!r}: expected 'union' or 'middle'")
+    paths = paths[:, keep]
+    points = paths[:, :, -1].copy()
+    for a in model.heading_axes:   # end headings wrapped to [-π, π); paths keep the unwrapped turn
+        points[..., a] = wrap_angle(points[..., a])
+    return SlicedCloud(points=points, controls=seqs[keep], cost=cost[:, keep], paths=paths, n_sequences=len(seqs),
+                       initial_states=init, middle=int(middle))
 
 
 @jax.jit

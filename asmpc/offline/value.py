@@ -79,9 +79,12 @@ class ValueSolution:
 
 
 def problem_from_config(cfg) -> ValueProblem:
-    """The DP problem a vehicle config describes (controls = the config's Ω_ε)."""
+    """The DP problem a vehicle config describes: value.state = "full" runs the vehicle
+    model with its Ω_ε and running cost over the full state grid; "pose" runs
+    ``model.kinematic_reduction()`` over the pose grid with Ω_ε = value.controls and the
+    time cost alone (``VehicleConfig.dp_model``, ``dp_control_set``, ``dp_cost``)."""
     v = cfg.value
-    return ValueProblem(model=cfg.model, grid=v.grid, controls=cfg.control_set(), running_cost=cfg.cost,
+    return ValueProblem(model=cfg.dp_model, grid=v.grid, controls=cfg.dp_control_set(), running_cost=cfg.dp_cost,
                         dt_s=v.dt_s, substeps=v.substeps, target=cfg.target, v_max=v.v_max,
                         max_iterations=v.max_iterations, tolerance=v.tolerance, dtype=v.dtype,
                         constraints=v.constraints, max_memory_gb=v.max_memory_gb)

@@ -1,25 +1,147 @@
-"""Tables: the verified contents of an artifact, in the layout the runtime steps on."""
+"""Tables: the verified contents of an artifact, in the layout the runtime steps on.
+
+An artifact (schema v2, docs/artifact_schema.md) holds named clouds and value tables; the
+runtime steps on the default pair (``/runtime@cloud``, ``/runtime@value``). ``Tables``
+gives them as :class:`CloudTable` / :class:`ValueTable` in ``clouds`` / ``values``, and
+keeps the single-table properties of schema v1 (``V``, ``grid``, ``cloud_points`` ... of the
+default tables; ``cloud_points`` is slice 0) so that code written for one cloud and one
+value function keeps working.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
+from collections.abc import Callable, Mapping
 from typing import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from asmpc.artifacts_schema.io import ArtifactError, read_artifact
+from asmpc.artifacts_schema.layout import LayoutProblem, cloud_group, parse_manifest, slice_grid, value_group
 from asmpc.models import make_model
 from asmpc.numerics.grid import GridSpec
 
 SUPPORTED_INVARIANCE = ("se2",)
+SELECTIONS = ("nearest", "interpolate")
+VALUE_KINDS = ("first_exit", "infinite", "finite_horizon")
+
+
+@dataclass(frozen=True)
+class CloudTable:
+    """One named cloud: the attainable points over Δ from each slice's initial velocity.
+
+    Slice p (row-major over the slice grid, ``np.ravel_multi_index``) starts at the pose
+    origin with the velocity axes ``slice_axes`` at ``slice_values()`` of p. Point i of every
+    slice is the control sequence ``controls[i]``, so slices can be interpolated point by
+    point. Pose axes of ``points``/``paths`` are in the body frame of the start pose;
+    velocity axes are absolute values."""
+    name: str
+    points: np.ndarray = field(repr=False)          # (P, N, n)
+    controls: np.ndarray = field(repr=False)        # (N, K, m), shared by every slice
+    cost: np.ndarray = field(repr=False)            # (P, N)
+    paths: np.ndarray = field(repr=False)           # (P, N, S, n), start included
+    slice_axes: tuple = ()                          # state indices (the model's velocity axes; () for P = 1)
+    slice_lower: tuple = ()
+    slice_upper: tuple = ()
+    slice_points: tuple = ()
+    selection: str = "interpolate"                  # "nearest" | "interpolate"
+    delta_s: float = 0.0
+    segments: int = 1
+    time_s: float = 0.0                             # time of the end points [s] (Δ)
+    margin: np.ndarray | None = field(default=None, repr=False)   # (P, N) reserved
+    attrs: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def n_slices(self) -> int:
+        return int(self.points.shape[0])
+
+    @property
+    def n_points(self) -> int:
+        return int(self.points.shape[1])
+
+    @property
+    def segment_s(self) -> float:
+        return self.delta_s / self.segments
+
+    def slice_values(self) -> list[np.ndarray]:
+        """The slice grid's values per slice axis (1-D arrays)."""
+        return [np.linspace(lo, hi, k) for lo, hi, k in zip(self.slice_lower, self.slice_upper, self.slice_points)]
+
+    def slice_states(self) -> np.ndarray:
+        """(P, len(slice_axes)) the initial velocities of the slices, row-major."""
+        vals = self.slice_values()
+        if not vals:
+            return np.zeros((1, 0))
+        mesh = np.meshgrid(*vals, indexing="ij")
+        return np.stack([m.ravel() for m in mesh], axis=-1)
+
+
+@dataclass(frozen=True)
+class ValueTable:
+    """One named value function over ``grid``, whose axes are the state indices ``state_axes``
+    (relative to the target). ``dp_model``: {"name", "parameters"} of the model the DP ran
+    (the kinematic reduction for a pose-only table)."""
+    name: str
+    grid: GridSpec
+    state_axes: tuple
+    V: np.ndarray = field(repr=False)               # grid.shape, cost units
+    kind: str = "first_exit"
+    v_max: float = 1e3
+    target: dict = field(default_factory=dict)
+    running_cost_json: str = "{}"
+    V_T: np.ndarray | None = field(default=None, repr=False)     # (J+1, *grid.shape) finite horizon
+    times_s: np.ndarray | None = None
+    dp_model: dict = field(default_factory=dict)
+    compiled_obstacles: tuple = ()                  # circles (x, y, r) in the target frame, compiled into V
+    attrs: dict = field(default_factory=dict, repr=False)
+
+
+class LazyTables(Mapping):
+    """Named tables built (verified and checked) on first access; eager loads fill them all."""
+
+    def __init__(self, names, build: Callable[[str], object]):
+        self._names, self._build, self._done = tuple(names), build, {}
+
+    def __getitem__(self, name):
+        t = self._done.get(name)
+        if t is None:
+            if name not in self._names:
+                raise KeyError(name)
+            t = self._build(name)
+            self._done[name] = t
+        return t
+
+    def __iter__(self):
+        return iter(self._names)
+
+    def __len__(self):
+        return len(self._names)
+
+    def __contains__(self, name):
+        return name in self._names
+
+    def __eq__(self, other):
+        return isinstance(other, Mapping) and dict(self.items()) == dict(other.items())
+
+    def __repr__(self):
+        return f"LazyTables({list(self._names)}, built={list(self._done)})"
+
+    @property
+    def built(self) -> tuple:
+        return tuple(self._done)
 
 
 @dataclass(frozen=True)
 class Tables:
-    """Read-only lookup tables of one vehicle config (see docs/artifact_schema.md)."""
+    """Read-only lookup tables of one vehicle config (see docs/artifact_schema.md).
+
+    ``attrs``: every attribute of the file by group path, plus two aliases for code written
+    against schema 1: ``"/cloud"`` and ``"/value"`` are the attributes of the default cloud
+    and value table (``/clouds/<cloud_name>``, ``/values/<value_name>``)."""
     path: str
     sha256: str
     model_name: str
@@ -27,42 +149,109 @@ class Tables:
     state_names: tuple
     control_names: tuple
     invariance: str
-    grid: GridSpec
-    V: np.ndarray = field(repr=False)                 # grid.shape, cost units
-    value_kind: str = "first_exit"
-    v_max: float = 1e3
-    target: dict = field(default_factory=dict)
-    delta_s: float = 0.0
-    segments: int = 1
-    cloud_points: np.ndarray = field(default=None, repr=False)    # (N, n) body frame
-    cloud_controls: np.ndarray = field(default=None, repr=False)  # (N, K, m)
-    cloud_cost: np.ndarray = field(default=None, repr=False)      # (N,)
-    cloud_paths: np.ndarray = field(default=None, repr=False)     # (N, S, n)
+    symmetry: dict                                  # {"kind", "pose_axes", "velocity_axes"} (tuples of ints)
+    clouds: Mapping = field(repr=False)             # name -> CloudTable
+    values: Mapping = field(repr=False)             # name -> ValueTable
+    cloud_name: str = "main"
+    value_name: str = "main"
+    manifest: dict = field(default_factory=dict, repr=False)
+    control_levels: np.ndarray | None = field(default=None, repr=False)   # Ω_ε (Nu, m)
     fallback_controls: np.ndarray = field(default=None, repr=False)
     fallback_point: np.ndarray = field(default=None, repr=False)
     budget_us: float = 2000.0
     chunk_size: int = 4096
     attrs: dict = field(default_factory=dict, repr=False)
-    V_T: np.ndarray | None = field(default=None, repr=False)     # (J+1, *grid.shape) finite horizon
-    times_s: np.ndarray | None = None                            # time to go of each V_T table [s]
     time_to_reach: np.ndarray | None = field(default=None, repr=False)   # backward set table [s]
     backward: dict | None = None                                 # its set, horizon
     compiled_obstacles: tuple = ()        # circles (x, y, r) in the target frame, compiled into V
     obstacle_margin_m: float = 0.0        # clearance kept from on-line obstacles [m]
     replan_s: float | None = None         # the controller decides every replan_s [s] (None: every Δ)
     signed_by: str | None = None          # key id (hex) of the trusted key that signed the file
+    lazy: bool = False                    # tables other than the default pair are checked on first access
+
+    # --- the default tables -------------------------------------------------------------------
+    @property
+    def cloud(self) -> CloudTable:
+        return self.clouds[self.cloud_name]
+
+    @property
+    def value(self) -> ValueTable:
+        return self.values[self.value_name]
+
+    # --- schema-1 view of the default tables (the unicycle code paths use them) --------------
+    @property
+    def grid(self) -> GridSpec:
+        return self.value.grid
+
+    @property
+    def V(self) -> np.ndarray:
+        return self.value.V
+
+    @property
+    def value_kind(self) -> str:
+        return self.value.kind
+
+    @property
+    def v_max(self) -> float:
+        return self.value.v_max
+
+    @property
+    def target(self) -> dict:
+        return self.value.target
+
+    @property
+    def V_T(self) -> np.ndarray | None:
+        return self.value.V_T
+
+    @property
+    def times_s(self) -> np.ndarray | None:
+        return self.value.times_s
+
+    @property
+    def delta_s(self) -> float:
+        return self.cloud.delta_s
+
+    @property
+    def segments(self) -> int:
+        return self.cloud.segments
 
     @property
     def segment_s(self) -> float:
-        return self.delta_s / self.segments
+        return self.cloud.segment_s
+
+    @property
+    def cloud_points(self) -> np.ndarray:
+        """(N, n) slice 0 of the default cloud."""
+        return self.cloud.points[0]
+
+    @property
+    def cloud_controls(self) -> np.ndarray:
+        return self.cloud.controls
+
+    @property
+    def cloud_cost(self) -> np.ndarray:
+        """(N,) slice 0 of the default cloud."""
+        return self.cloud.cost[0]
+
+    @property
+    def cloud_paths(self) -> np.ndarray:
+        """(N, S, n) slice 0 of the default cloud."""
+        return self.cloud.paths[0]
+
+    def with_value(self, V: np.ndarray, name: str | None = None) -> "Tables":
+        """A copy whose value table ``name`` (default: the default one) has ``V`` (benchmarks)."""
+        name = self.value_name if name is None else name
+        values = {k: self.values[k] for k in self.values}
+        values[name] = dataclasses.replace(values[name], V=V)
+        return dataclasses.replace(self, values=values)
 
 
-def _compiled_obstacles(path, value_attrs) -> tuple:
+def _compiled_obstacles(path, group, value_attrs) -> tuple:
     try:
         raw = json.loads(value_attrs.get("constraints_json", "null") or "null")
         obs = tuple(tuple(float(v) for v in o) for o in (raw or {}).get("obstacles", []))
     except (TypeError, ValueError, AttributeError) as e:
-        raise ArtifactError(path, "attributes", f"/value@constraints_json is not a constraint set: {e}") from None
+        raise ArtifactError(path, "attributes", f"{group}@constraints_json is not a constraint set: {e}") from None
     for o in obs:
         if len(o) != 3 or not all(math.isfinite(v) for v in o) or o[2] < 0:
             raise ArtifactError(path, "attributes", f"compiled obstacle {o}: expected finite (x, y, r >= 0)")
@@ -89,7 +278,7 @@ def _number(path, group, a, name, *, positive=False, nonneg=False, integer=False
 def _json(path, group, a, name):
     try:
         return json.loads(a[name])
-    except (TypeError, ValueError) as e:
+    except (TypeError, ValueError, KeyError) as e:
         raise ArtifactError(path, "attributes", f"{group}@{name} is not JSON: {e}") from None
 
 
@@ -109,8 +298,14 @@ def _finite(path, check, name, arr):
         raise ArtifactError(path, check, f"{name} holds {k} non-finite value(s)")
 
 
+def _axes_list(v) -> tuple | None:
+    if not isinstance(v, list) or any(isinstance(x, bool) or not isinstance(x, int) for x in v):
+        return None
+    return tuple(v)
+
+
 def load_tables(path: str | os.PathLike, trusted_keys: Sequence | None = None, *,
-                max_bytes: int | None = None) -> Tables:
+                max_bytes: int | None = None, lazy: bool = False) -> Tables:
     """Load and verify an artifact; raises :class:`ArtifactError` naming the file and check.
 
     ``trusted_keys``: Ed25519 public keys (PEM or raw files/bytes); when given, the artifact
@@ -118,26 +313,40 @@ def load_tables(path: str | os.PathLike, trusted_keys: Sequence | None = None, *
     then). After the file, seal, structure and digest checks of :func:`read_artifact`, the
     contents are checked for sense: finite tables, controls within the model's bounds,
     shapes consistent with the model, usable runtime parameters (docs/artifact_schema.md).
+
+    ``lazy=False`` (default): every table of the file is verified and checked before this
+    returns. ``lazy=True``: the file is memory-mapped (``read_artifact(lazy=True)``); the
+    default cloud and value table are verified and checked here, any other table on its
+    first access through ``clouds`` / ``values`` (which may then raise ArtifactError).
     """
-    art = read_artifact(path, trusted_keys=trusted_keys, max_bytes=max_bytes)
+    art = read_artifact(path, trusted_keys=trusted_keys, max_bytes=max_bytes, lazy=lazy)
     try:
-        return _tables(path, art)
+        return _tables(path, art, lazy)
     except ArtifactError:
         raise
     except Exception as e:  # noqa: BLE001 -- a resealed file may hold anything: refuse, never a traceback
         raise ArtifactError(path, "layout", f"unusable table metadata: {type(e).__name__}: {e}") from None
 
 
-def _tables(path, art) -> Tables:
+def _guarded(path, fn):
+    """``fn`` with any exception other than ArtifactError turned into a refusal (lazy tables)."""
+    def run(*a):
+        try:
+            return fn(*a)
+        except ArtifactError:
+            raise
+        except Exception as e:  # noqa: BLE001
+            raise ArtifactError(path, "layout", f"unusable table metadata: {type(e).__name__}: {e}") from None
+    return run
+
+
+def _tables(path, art, lazy=False) -> Tables:
     d, a = art.datasets, art.attrs
-    model, cl, rt, val = a["/model"], a["/cloud"], a["/runtime"], a["/value"]
+    model, rt = a["/model"], a["/runtime"]
     try:
-        grid = GridSpec.from_attrs(val)
-    except (KeyError, ValueError, TypeError) as e:
-        raise ArtifactError(path, "grid", f"/value grid attributes: {e}") from None
-    if not (all(math.isfinite(v) for v in grid.lower + grid.upper) and
-            all(isinstance(p, bool) for p in val["periodic"])):
-        raise ArtifactError(path, "grid", "/value@lower/upper must be finite, /value@periodic booleans")
+        manifest = parse_manifest(a["/"]["manifest_json"])
+    except LayoutProblem as e:
+        raise ArtifactError(path, e.check, e.detail) from None
     state_names = tuple(_json(path, "/model", model, "state_names"))
     control_names = tuple(_json(path, "/model", model, "control_names"))
     n, m = len(state_names), len(control_names)
@@ -159,68 +368,148 @@ def _tables(path, art) -> Tables:
                                            f"{vehicle.invariance!r}")
     if lo.shape != (m,) or hi.shape != (m,) or not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
         raise ArtifactError(path, "model", f"model {vehicle.name!r} gives unusable control bounds {lo}, {hi}")
+    sym_raw = _json(path, "/model", model, "symmetry_json")
+    vs = vehicle.symmetry
+    want_sym = {"kind": vs.kind, "pose_axes": list(vs.pose_axes), "velocity_axes": list(vs.velocity_axes)}
+    if sym_raw != want_sym:
+        raise ArtifactError(path, "model", f"/model@symmetry_json {sym_raw!r} is not model {vehicle.name!r}'s "
+                                           f"{want_sym!r}")
+    symmetry = {"kind": vs.kind, "pose_axes": tuple(vs.pose_axes), "velocity_axes": tuple(vs.velocity_axes)}
+    dist = _json(path, "/model", model, "disturbance_names")
+    if dist != list(getattr(vehicle, "disturbance_names", ())):
+        raise ArtifactError(path, "model", f"/model@disturbance_names {dist!r} are not model {vehicle.name!r}'s")
 
     def f64(name):
         return np.asarray(d[name], dtype=np.float64)
-    V, pts, ctl, cost, paths = (f64(k) for k in ("/value/V", "/cloud/points", "/cloud/controls", "/cloud/cost",
-                                                 "/cloud/paths"))
+
+    def cloud_table(name) -> CloudTable:
+        g = cloud_group(name)
+        cl = a[g]
+        pts, ctl, cost, paths = (f64(f"{g}/{k}") for k in ("points", "controls", "cost", "paths"))
+        margin = f64(f"{g}/margin") if f"{g}/margin" in d else None
+        K = _number(path, g, cl, "segments", positive=True, integer=True)
+        try:
+            s_lo, s_hi, s_pts = slice_grid(a, g)
+        except LayoutProblem as e:
+            raise ArtifactError(path, e.check, e.detail) from None
+        axes = _axes_list(_json(path, g, cl, "slice_axes"))
+        if axes is None or axes != (symmetry["velocity_axes"] if s_pts else ()):
+            raise ArtifactError(path, "slices", f"{g}@slice_axes {cl['slice_axes']!r}: expected the model's velocity "
+                                                f"axes {list(symmetry['velocity_axes'])} (none for one slice)")
+        P = math.prod(s_pts)
+        checks = [   # shapes were checked against the layout before the read; re-asserted where used
+            (pts.ndim == 3 and pts.shape[0] == P and pts.shape[2] == n and pts.shape[1] > 0,
+             f"{g}/points has shape {pts.shape}"),
+            (ctl.shape == (pts.shape[1], K, m), f"{g}/controls has shape {ctl.shape}, expected "
+                                                f"({pts.shape[1]}, {K}, {m})"),
+            (cost.shape == pts.shape[:2], f"{g}/cost has shape {cost.shape}"),
+            (paths.ndim == 4 and paths.shape[:2] == pts.shape[:2] and paths.shape[2] >= 2 and paths.shape[3] == n,
+             f"{g}/paths has shape {paths.shape}, expected ({P}, {pts.shape[1]}, S >= 2, {n})"),
+            (margin is None or margin.shape == pts.shape[:2], f"{g}/margin has shape "
+                                                              f"{None if margin is None else margin.shape}"),
+        ]
+        for ok, why in checks:
+            if not ok:
+                raise ArtifactError(path, "layout", why)
+        for k, arr in (("points", pts), ("controls", ctl), ("cost", cost), ("paths", paths), ("margin", margin)):
+            if arr is not None:
+                _finite(path, "finite", f"{g}/{k}", arr)
+        _within(path, "bounds", f"{g}/controls", ctl, lo, hi)
+        delta_s = _number(path, g, cl, "delta_s", positive=True)
+        time_s = _number(path, g, cl, "time_s", positive=True)
+        sel = cl.get("selection")
+        if sel not in SELECTIONS:
+            raise ArtifactError(path, "attributes", f"{g}@selection is {sel!r}; expected one of {SELECTIONS}")
+        for arr in (pts, ctl, cost, paths, margin):
+            if arr is not None:
+                arr.setflags(write=False)      # decisions hand out views: nobody may edit the tables
+        return CloudTable(name=name, points=pts, controls=ctl, cost=cost, paths=paths, slice_axes=axes,
+                          slice_lower=s_lo, slice_upper=s_hi, slice_points=s_pts, selection=sel,
+                          delta_s=float(delta_s), segments=int(K), time_s=float(time_s), margin=margin, attrs=cl)
+
+    def value_table(name) -> ValueTable:
+        g = value_group(name)
+        val = a[g]
+        try:
+            grid = GridSpec.from_attrs(val)
+        except (KeyError, ValueError, TypeError) as e:
+            raise ArtifactError(path, "grid", f"{g} grid attributes: {e}") from None
+        if not (all(math.isfinite(v) for v in grid.lower + grid.upper) and
+                all(isinstance(p, bool) for p in val["periodic"])):
+            raise ArtifactError(path, "grid", f"{g}@lower/upper must be finite, {g}@periodic booleans")
+        axes = _axes_list(_json(path, g, val, "state_axes"))
+        if (axes is None or len(axes) != grid.ndim or any(not 0 <= x < n for x in axes)
+                or list(axes) != sorted(set(axes)) or not set(symmetry["pose_axes"]) <= set(axes)):
+            raise ArtifactError(path, "grid", f"{g}@state_axes {val['state_axes']!r}: expected {grid.ndim} increasing "
+                                              f"state indices in [0, {n}) holding the pose axes "
+                                              f"{list(symmetry['pose_axes'])}")
+        V = f64(f"{g}/V")
+        if V.shape != grid.shape:
+            raise ArtifactError(path, "layout", f"{g}/V has shape {V.shape}, grid says {grid.shape}")
+        _finite(path, "finite", f"{g}/V", V)
+        V_T = d.get(f"{g}/V_T")
+        if V_T is not None:
+            _finite(path, "finite", f"{g}/V_T", V_T)
+        kind = val.get("kind")
+        if kind not in VALUE_KINDS:
+            raise ArtifactError(path, "attributes", f"{g}@kind is {kind!r}; expected one of {VALUE_KINDS}")
+        v_max = _number(path, g, val, "v_max", positive=True)
+        times_s = None
+        if "times_s" in val:
+            times_s = np.asarray(val["times_s"], dtype=np.float64)
+            _finite(path, "attributes", f"{g}@times_s", times_s)
+        target = _json(path, g, val, "target_json")
+        rc = _json(path, g, val, "running_cost_json")
+        dp = _json(path, g, val, "dp_model_json")
+        if not isinstance(rc, dict):
+            raise ArtifactError(path, "attributes", f"{g}@running_cost_json is not a JSON object")
+        if not (isinstance(dp, dict) and isinstance(dp.get("name"), str) and isinstance(dp.get("parameters"), dict)):
+            raise ArtifactError(path, "attributes", f"{g}@dp_model_json is not {{name, parameters}}")
+        V.setflags(write=False)
+        return ValueTable(name=name, grid=grid, state_axes=axes, V=V, kind=kind, v_max=float(v_max), target=target,
+                          running_cost_json=val["running_cost_json"], V_T=V_T, times_s=times_s, dp_model=dp,
+                          compiled_obstacles=_compiled_obstacles(path, g, val), attrs=val)
+
+    cname, vname = rt.get("cloud"), rt.get("value")
+    if cname not in manifest["clouds"] or vname not in manifest["values"]:
+        raise ArtifactError(path, "manifest", f"/runtime@cloud {cname!r} / @value {vname!r} are not in the manifest")
+    clouds = LazyTables(manifest["clouds"], _guarded(path, cloud_table))
+    values = LazyTables(manifest["values"], _guarded(path, value_table))
+    default_cloud, default_value = clouds[cname], values[vname]     # checked now, lazy or not
+    if not lazy:                                                    # eager: every table checked at load
+        clouds = {k: clouds[k] for k in clouds}
+        values = {k: values[k] for k in values}
+
     levels = f64("/controls/levels")
     fb_ctl, fb_pt = f64("/runtime/fallback_controls"), f64("/runtime/fallback_point")
-    K = _number(path, "/cloud", cl, "segments", positive=True, integer=True)
-    checks = [   # shapes were checked against the layout before the read; re-asserted where used
-        (V.shape == grid.shape, f"/value/V has shape {V.shape}, grid says {grid.shape}"),
-        (grid.ndim == n, f"value grid has {grid.ndim} axes for {n} states"),
-        (pts.ndim == 2 and pts.shape[1] == n and pts.shape[0] > 0, f"/cloud/points has shape {pts.shape}"),
-        (ctl.shape == (pts.shape[0], K, m), f"/cloud/controls has shape {ctl.shape}, expected ({pts.shape[0]}, {K}, {m})"),
-        (cost.shape == (pts.shape[0],), f"/cloud/cost has shape {cost.shape}"),
-        (paths.ndim == 3 and paths.shape[0] == pts.shape[0] and paths.shape[1] >= 2 and paths.shape[2] == n,
-         f"/cloud/paths has shape {paths.shape}, expected ({pts.shape[0]}, S >= 2, {n})"),
-    ]
-    for ok, why in checks:
-        if not ok:
-            raise ArtifactError(path, "layout", why)
+    K = default_cloud.segments
     if fb_ctl.shape != (K, m) or fb_pt.shape != (n,):
         raise ArtifactError(path, "fallback", f"fallback controls {fb_ctl.shape} / point {fb_pt.shape}; "
                                               f"expected ({K}, {m}) / ({n},)")
-    for name, arr in (("/value/V", V), ("/controls/levels", levels), ("/cloud/points", pts),
-                      ("/cloud/controls", ctl), ("/cloud/cost", cost), ("/cloud/paths", paths)):
-        _finite(path, "finite", name, arr)
+    _finite(path, "finite", "/controls/levels", levels)
     _finite(path, "fallback", "/runtime/fallback_controls", fb_ctl)
     _finite(path, "fallback", "/runtime/fallback_point", fb_pt)
     _within(path, "bounds", "/controls/levels", levels, lo, hi)
-    _within(path, "bounds", "/cloud/controls", ctl, lo, hi)
     _within(path, "fallback", "/runtime/fallback_controls", fb_ctl, lo, hi)
-    V_T = d.get("/value/V_T")
-    if V_T is not None:
-        _finite(path, "finite", "/value/V_T", V_T)
     ttr = d.get("/backward/time_to_reach")
     if ttr is not None and (np.any(np.isnan(ttr)) or np.any(ttr < 0)):
         raise ArtifactError(path, "finite", "/backward/time_to_reach holds NaN or negative times")
-    delta_s = _number(path, "/cloud", cl, "delta_s", positive=True)
-    v_max = _number(path, "/value", val, "v_max", positive=True)
     budget_us = _number(path, "/runtime", rt, "budget_us", positive=True)
     chunk_size = _number(path, "/runtime", rt, "chunk_size", positive=True, integer=True)
     margin = _number(path, "/runtime", rt, "obstacle_margin_m", nonneg=True, default=0.0)
-    replan = _number(path, "/runtime", rt, "replan_s", positive=True, default=delta_s)
-    times_s = None
-    if "times_s" in val:
-        times_s = np.asarray(val["times_s"], dtype=np.float64)
-        _finite(path, "attributes", "/value@times_s", times_s)
-    target = _json(path, "/value", val, "target_json")
+    replan = _number(path, "/runtime", rt, "replan_s", positive=True, default=default_cloud.delta_s)
     backward = None
     if "/backward" in a:
         backward = {"target": _json(path, "/backward", a["/backward"], "target_json"),
                     "horizon_s": float(_number(path, "/backward", a["/backward"], "horizon_s"))}
-    for arr in (V, pts, ctl, cost, paths, fb_ctl, fb_pt):
-        arr.setflags(write=False)      # decisions hand out views: nobody may edit the tables
+    for arr in (levels, fb_ctl, fb_pt):
+        arr.setflags(write=False)
+    attrs = dict(a)
+    attrs["/cloud"], attrs["/value"] = a[cloud_group(cname)], a[value_group(vname)]    # schema-1 aliases
     return Tables(path=str(path), sha256=art.sha256, model_name=model["name"],
-                  model_parameters=params, state_names=state_names,
-                  control_names=control_names, invariance=inv, grid=grid, V=V, value_kind=val["kind"],
-                  v_max=float(v_max), target=target,
-                  delta_s=float(delta_s), segments=int(K), cloud_points=pts,
-                  cloud_controls=ctl, cloud_cost=cost, cloud_paths=paths,
-                  fallback_controls=fb_ctl, fallback_point=fb_pt,
-                  budget_us=float(budget_us), chunk_size=int(chunk_size), attrs=a,
-                  V_T=V_T, times_s=times_s, time_to_reach=ttr,
-                  compiled_obstacles=_compiled_obstacles(path, val),
-                  obstacle_margin_m=float(margin), replan_s=float(replan), backward=backward, signed_by=art.signed_by)
+                  model_parameters=params, state_names=state_names, control_names=control_names, invariance=inv,
+                  symmetry=symmetry, clouds=clouds, values=values, cloud_name=cname, value_name=vname,
+                  manifest=manifest, control_levels=levels, fallback_controls=fb_ctl, fallback_point=fb_pt,
+                  budget_us=float(budget_us), chunk_size=int(chunk_size), attrs=attrs, time_to_reach=ttr,
+                  backward=backward, compiled_obstacles=default_value.compiled_obstacles,
+                  obstacle_margin_m=float(margin), replan_s=float(replan), signed_by=art.signed_by, lazy=lazy)
