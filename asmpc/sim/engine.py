@@ -31,7 +31,6 @@ import time
 
 import numpy as np
 
-from asmpc.numerics.se2 import wrap_angle
 from asmpc.sim.currents import CurrentField, make_field
 from asmpc.sim.plant import Plant
 from asmpc.sim.results import MissionResult, StepRecord
@@ -203,7 +202,7 @@ class Agent:
         w = self.waypoints[k]
         x = self.plant.x
         return (math.hypot(x[self.ix] - w[0], x[self.iy] - w[1]),
-                abs(float(wrap_angle(x[self.ipsi] - w[2]))))
+                abs((float(x[self.ipsi]) - w[2] + math.pi) % (2.0 * math.pi) - math.pi))
 
     def _check_waypoints(self) -> bool:
         """Advance past every waypoint reached now; True if one was."""

@@ -101,6 +101,8 @@ class Plant:
         span = self.upper - self.lower
         self._tol = VIOLATION_TOL * np.maximum(1.0, span)
         self._free = span > 0                     # lo == hi: fixed on purpose, never "saturated"
+        self._any_lag = bool(self._lagged.any())
+        self._cmd_obj, self._cmd = None, None
         self.x = None
         self.actuators = None
         self.cost = 0.0
@@ -115,9 +117,10 @@ class Plant:
         self.x = np.asarray(x0, float).copy()
         self.actuators = None if actuators is None else np.clip(np.asarray(actuators, float), self.lower, self.upper)
         self.cost = 0.0
+        self._cmd_obj, self._cmd = None, None
 
     def _actuator_at(self, a0, u, tau):
-        if not self._lagged.any():
+        if not self._any_lag:
             return u
         decay = np.exp(-tau * self._inv_t)            # 1 where there is no lag: then a = u below
         a = u + (a0 - u) * decay
@@ -126,9 +129,13 @@ class Plant:
     def step(self, command, h: float, field=None, noise=None) -> SampleInfo:
         """Advance one sample of ``h`` s under ``command`` (held), the current ``field``
         (None: still water) and an additive state ``noise`` (already scaled, or None)."""
-        cmd_raw = np.asarray(command, float)
-        u = np.minimum(np.maximum(cmd_raw, self.lower), self.upper)
-        clamped = (cmd_raw < self.lower - self._tol) | (cmd_raw > self.upper + self._tol)
+        key = tuple(map(float, command))
+        if key != self._cmd_obj:                 # the same command over a segment: clamp once
+            cmd_raw = np.asarray(key, float)
+            u = np.minimum(np.maximum(cmd_raw, self.lower), self.upper)
+            clamped = (cmd_raw < self.lower - self._tol) | (cmd_raw > self.upper + self._tol)
+            self._cmd_obj, self._cmd = key, (u, clamped, bool(np.any(clamped & self._free)), None)
+        u, clamped, any_clamped, cached = self._cmd
         a0 = u if self.actuators is None else self.actuators
         f, cost, n = self.model.f, self.running_cost, self.n
         has_field = field is not None and field.kind != "none"
@@ -150,12 +157,18 @@ class Plant:
         if noise is not None:
             x = x + noise
         self.x = x
-        self.actuators = np.asarray(self._actuator_at(a0, u, h), float)
+        lagged = self._any_lag
+        self.actuators = np.asarray(self._actuator_at(a0, u, h), float) if lagged else u
+        if cached is not None and not lagged:   # no lag: a = u, the checks hold for the whole segment
+            return cached
         a = self.actuators
         at_limit = self._free & ((a <= self.lower + self._tol) | (a >= self.upper - self._tol))
         violation = bool(np.any(a < self.lower - VIOLATION_TOL) or np.any(a > self.upper + VIOLATION_TOL)
                          or not np.all(np.isfinite(a)))
-        return SampleInfo(clamped, at_limit, bool(np.any(clamped & self._free) or np.any(at_limit)), violation, u)
+        info = SampleInfo(clamped, at_limit, bool(any_clamped or np.any(at_limit)), violation, u)
+        if not lagged:
+            self._cmd = (u, clamped, any_clamped, info)
+        return info
 
 
 def step_response(plant: Plant, command, duration_s: float, h: float) -> np.ndarray:
