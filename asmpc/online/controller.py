@@ -142,6 +142,7 @@ class Controller:
         grid = value.grid
         axes = tuple(value.state_axes)                      # the state axis of each grid axis
         self._grid_axes = axes
+        self._pose_grid = axes == tuple(pose_axes)           # V over the pose only (in the pose axes' order)
         ng = len(axes)
         self._interp = SimplexInterpolator(grid, np)      # single-point queries (value())
         self._Vp = self._interp.pad(value.V)
@@ -304,11 +305,15 @@ class Controller:
         if self._loaded != -1:
             return self._slice.full_paths[i, k] if k != self._replan_k else self._pred_list[i]
         sel = self._selector
-        out = 0.0
-        for w, p in zip(sel.weights.tolist(), sel.index):
-            if w:
-                out = out + w * self._slices[p].full_paths[i, k]
-        return out
+        if k == self._replan_k:          # Python floats: a few corners of one point
+            out = [0.0] * self._n
+            for w, p in zip(sel.weights.tolist(), sel.index):
+                if w:
+                    row = self._slices[p].pred_list[i]
+                    for j in range(self._n):
+                        out[j] += w * row[j]
+            return out
+        return sum(w * self._slices[p].full_paths[i, k] for w, p in zip(sel.weights.tolist(), sel.index) if w)
 
     def _pose(self, state):
         """(x, y, ψ) of a parsed full state."""
@@ -391,7 +396,7 @@ class Controller:
         near, clamped = self._selector.select(v)
         self._use(self._slices[near])
         if self._blend:
-            cell = self._selector.cell(v)
+            cell = self._selector.cell
             w = self._wbuf
             w[0] = self._selector.weights
             np.matmul(w, self._stack_pts[cell], out=self._full_pts.reshape(1, -1))
@@ -497,7 +502,7 @@ class Controller:
             obs = obs.copy()
             obs[:, 2] += math.hypot(cx, cy) * self._delta_s
         ex, ey, eth = self.relative_pose(s, t)
-        q = (ex, ey, eth) if n == 3 else self._query(full, (ex, ey, eth))
+        q = (ex, ey, eth) if self._pose_grid else self._query(full, (ex, ey, eth))
         if not self._in_table(q):
             return self._fallback(Status.OUT_OF_TABLE, t0, full,
                                   f"pose relative to target ({ex:.2f}, {ey:.2f}) m is outside the value grid")

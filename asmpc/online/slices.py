@@ -41,43 +41,42 @@ class SliceSelector:
         self.n_corners = len(self._corners)
         self.weights = np.zeros(self.n_corners)
         self.index = [0] * self.n_corners
+        self._offsets = [sum(o * st for o, st in zip(offs, strides)) for offs in self._corners]
+        self.cell = 0
 
     def select(self, v):
         """Slices for velocities ``v`` (k floats). Returns (nearest slice, clamped?) and fills
-        :attr:`index` / :attr:`weights` (interpolation corners, weights summing to 1)."""
+        :attr:`index` / :attr:`weights` (interpolation corners in ``slice_stack`` order,
+        weights summing to 1) and :attr:`cell` (the interpolation cell, for ``slice_stack``)."""
         clamped = False
-        base, frac, near = [], [], 0
+        near = base = cell = 0
+        w = [1.0]
         for i in range(self.k):
             n = self.points[i]
-            q = (v[i] - self.lower[i]) / self.step[i] if n > 1 else 0.0
-            if q < 0.0 or q > n - 1:
-                clamped = clamped or (q < -1e-9 or q > n - 1 + 1e-9)
-                q = 0.0 if q < 0.0 else float(n - 1)
-            b = min(int(q), n - 2) if n > 1 else 0
-            base.append(b)
-            frac.append(q - b)
-            near += int(round(q)) * self.strides[i]
+            if n == 1:
+                cell = cell * 1
+                continue
+            q = (v[i] - self.lower[i]) / self.step[i]
+            if q < 0.0:
+                clamped = clamped or q < -1e-9
+                q = 0.0
+            elif q > n - 1:
+                clamped = clamped or q > n - 1 + 1e-9
+                q = float(n - 1)
+            b = int(q)
+            if b > n - 2:
+                b = n - 2
+            f = q - b
+            near += int(q + 0.5) * self.strides[i]
+            base += b * self.strides[i]
+            cell = cell * (n - 1) + b
+            w = [x for a in w for x in (a * (1.0 - f), a * f)]      # slice_stack's corner order
+        self.cell = cell
         if self.selection == "interpolate":
-            for c, offs in enumerate(self._corners):
-                w, idx = 1.0, 0
-                for i, o in enumerate(offs):
-                    w *= frac[i] if o else (1.0 - frac[i]) if self.points[i] > 1 else 1.0
-                    idx += (base[i] + o) * self.strides[i]
-                self.weights[c] = w
-                self.index[c] = idx
+            self.weights[:] = w
+            for c, off in enumerate(self._offsets):
+                self.index[c] = base + off
         return near, clamped
-
-    def cell(self, v) -> int:
-        """Flat index of the interpolation cell of ``v`` (after :meth:`select`)."""
-        cid = 0
-        for i in range(self.k):
-            n = self.points[i]
-            q = (v[i] - self.lower[i]) / self.step[i] if n > 1 else 0.0
-            q = min(max(q, 0.0), float(n - 1))
-            b = min(int(q), n - 2) if n > 1 else 0
-            cid = cid * max(n - 1, 1) + b
-        return cid
-
 
 # ---------------------------------------------------------------- views of the tables
 @dataclass(frozen=True)

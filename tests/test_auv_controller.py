@@ -1,0 +1,138 @@
+"""The controller on a dynamic AUV (the LAUV of examples/lauv.toml, on a small grid): the cloud
+chosen for the sampled body velocities against the dynamics integrated from those velocities,
+the current shift against the plant's drift, and bad input.
+
+Error goals (docs/design.md, "Slices"): the predicted end state of a decision must be within a
+tenth of the shipped value grid's spacing (1.5 m, 2π/36 rad) of the truth, so that the choice
+among cloud points is not decided by the slice approximation: 0.15 m, 0.017 rad; velocities
+within 1 % of their range (0.011 m/s, 0.012 rad/s).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from tests.conftest import EXAMPLES, edit_toml
+
+POS_M, HEAD_RAD, U_MPS, R_RADPS = 0.15, 2 * math.pi / 36 / 10, 0.011, 0.012
+
+
+@pytest.fixture(scope="module")
+def lauv(tmp_path_factory):
+    from asmpc.config import load_vehicle_config
+    from asmpc.offline import build_tables
+    from asmpc.online import Controller, load_tables
+    text = edit_toml((EXAMPLES / "lauv.toml").read_text(), levels="[3, 5]", points="[25, 25, 12]",
+                     lower="[-20.0, -20.0, -3.141592653589793]", upper="[20.0, 20.0, 3.141592653589793]",
+                     reference_levels="[3, 7]")
+    d = tmp_path_factory.mktemp("lauv")
+    (d / "lauv.toml").write_text(text)
+    cfg = load_vehicle_config(d / "lauv.toml")
+    res = build_tables(cfg, d / "lauv.h5")
+    tables = load_tables(res.path)
+    return cfg, tables, Controller(tables, budget_us=1e7)
+
+
+def _fly(model, x0, decision, current=None, h=0.01):
+    """The plant's state after ``decision`` from ``x0`` (RK4 at h, numpy), with a constant current."""
+    from asmpc.numerics.integrate import rk4_step
+    x = np.array(x0, float)
+    d = None if current is None else np.asarray(current, float)
+    for j, u in enumerate(decision.controls):
+        seg = min(decision.segment_s, decision.hold_s - j * decision.segment_s)
+        n = max(1, int(round(seg / h)))
+        for _ in range(n):
+            x = rk4_step(lambda z, uu, xp: model.f(z, uu, d, xp), x, np.asarray(u, float), seg / n, np)
+    return x
+
+
+def _errors(pred, truth):
+    dpos = math.hypot(pred[0] - truth[0], pred[1] - truth[1])
+    dh = abs((pred[2] - truth[2] + math.pi) % (2 * math.pi) - math.pi)
+    return dpos, dh, abs(pred[3] - truth[3]), abs(pred[4] - truth[4])
+
+
+def _states(n, seed, tables):
+    c = tables.clouds[tables.cloud_name]
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        u = rng.uniform(c.slice_lower[0], c.slice_upper[0])
+        r = rng.uniform(c.slice_lower[1], c.slice_upper[1])
+        out.append((float(rng.uniform(-12, 12)), float(rng.uniform(-12, 12)), float(rng.uniform(-3, 3)), u, r))
+    return out
+
+
+def test_interpolated_slices_match_the_dynamics_from_the_actual_velocities(lauv):
+    cfg, tables, ctl = lauv
+    errs = []
+    for s in _states(60, 1, tables):
+        d = ctl.step(s, (0.0, 0.0, 0.0))
+        assert d.status.value == "ok", d.message
+        errs.append(_errors(d.predicted_state, _fly(cfg.model, s, d)))
+    e = np.asarray(errs)
+    assert e[:, 0].max() <= POS_M and e[:, 1].max() <= HEAD_RAD, e.max(axis=0)
+    assert e[:, 2].max() <= U_MPS and e[:, 3].max() <= R_RADPS, e.max(axis=0)
+
+
+def test_interpolation_beats_the_nearest_slice(lauv):
+    """The reason for the default: nearest slices are off by up to half a slice spacing of
+    initial velocity, which the paths carry for the whole Δ."""
+    from asmpc.online import Controller
+    cfg, tables, ctl = lauv
+    near = Controller(tables, budget_us=1e7)
+    near._blend = False            # the evaluator's nearest-slice mode (selection = "nearest")
+    e_near, e_int = [], []
+    for s in _states(40, 2, tables):
+        for c, out in ((near, e_near), (ctl, e_int)):
+            d = c.step(s, (0.0, 0.0, 0.0))
+            out.append(_errors(d.predicted_state, _fly(cfg.model, s, d))[0])
+    assert np.median(e_int) < 0.5 * np.median(e_near), (np.median(e_int), np.median(e_near))
+
+
+def test_the_current_shift_matches_the_plants_drift(lauv):
+    cfg, tables, ctl = lauv
+    rng = np.random.default_rng(3)
+    for s in _states(30, 4, tables):
+        a = float(rng.uniform(-math.pi, math.pi))
+        c = (0.3 * math.cos(a), 0.3 * math.sin(a))
+        d = ctl.step(s, (0.0, 0.0, 0.0), current=c)
+        assert d.status.value == "ok", d.message
+        dpos, dh, du, dr = _errors(d.predicted_state, _fly(cfg.model, s, d, current=c))
+        assert dpos <= POS_M and dh <= HEAD_RAD and du <= U_MPS and dr <= R_RADPS
+        # the same decision without a current: positions differ by c t exactly
+        truth_still = _fly(cfg.model, s, d)
+        truth_cur = _fly(cfg.model, s, d, current=c)
+        assert truth_cur[0] - truth_still[0] == pytest.approx(c[0] * d.hold_s, abs=1e-9)
+        assert truth_cur[1] - truth_still[1] == pytest.approx(c[1] * d.hold_s, abs=1e-9)
+        assert np.allclose(truth_cur[2:], truth_still[2:], atol=1e-12)
+
+
+def test_a_current_changes_the_choice_towards_compensation(lauv):
+    """A cross current from the left: the vehicle heading for a target straight ahead picks a
+    point whose still-water end lies upstream of the line."""
+    _cfg, _tables, ctl = lauv
+    s = (-15.0, 0.0, 0.0, 1.5, 0.0)
+    still = ctl.step(s, (0.0, 0.0, 0.0))
+    cross = ctl.step(s, (0.0, 0.0, 0.0), current=(0.0, -0.4))     # flows to -y
+    assert cross.status.value == "ok"
+    # the prediction includes the drift: it stays near the line, and the still-water end is upstream
+    drift_y = -0.4 * cross.hold_s
+    assert cross.predicted_state[1] - drift_y > still.predicted_state[1] + 0.1
+
+
+def test_bad_state_current_and_clamped_velocities(lauv):
+    _cfg, _tables, ctl = lauv
+    t = (0.0, 0.0, 0.0)
+    d = ctl.step((1.0, 2.0, 0.0), t)
+    assert d.status.value == "invalid_state" and "5 real finite numbers" in d.message
+    for bad in ((0.1,), (0.1, float("nan")), "north", (99.0, 0.0)):
+        d = ctl.step((-10.0, 0.0, 0.0, 1.2, 0.0), t, current=bad)
+        assert d.status.value == "invalid_current", bad
+        assert len(d.predicted_state) == 5
+    d = ctl.step((-10.0, 0.0, 0.0, 3.0, 0.0), t)            # u above every slice
+    assert d.status.value == "ok" and "slice grid" in d.message
+    assert ctl.value((-10.0, 0.0, 0.0, 1.2, 0.0), t) > 0
