@@ -26,7 +26,8 @@ class _Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     """The option parser (options are added here; :func:`main` reads them)."""
     p = _Parser(prog="asmpc-inspect",
-                description="Verify an artifact (schema version, every digest) and summarise it: model, grid, "
+                description="Verify an artifact (schema version, every digest) and summarise it: model, the named "
+                            "tables (clouds with their velocity slices, value tables with their axes and grids, sizes), "
                             "value function, cloud, Hausdorff figures, build statistics.")
     p.add_argument("tables_path", metavar="TABLES", help="the artifact (HDF5) to verify and summarise")
     p.add_argument("--json", dest="as_json", action="store_true", help="Print the summary as one JSON object.")

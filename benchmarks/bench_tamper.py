@@ -47,6 +47,22 @@ from asmpc.artifacts_schema.seal import HEADER_BYTES, pack_header
 from asmpc.online import ArtifactError, load_tables
 
 MODES = ("plain", "resealed", "resealed-metadata")
+LAZY = False          # --lazy: load_tables(lazy=True); every table is then touched (verified) by the comparison
+
+
+def same_content(t, ref) -> bool:
+    """Every attribute and every table (all clouds and value tables, fallbacks) equal the clean file's."""
+    if t.attrs != ref.attrs or set(t.clouds) != set(ref.clouds) or set(t.values) != set(ref.values):
+        return False
+    arrays = [(t.fallback_controls, ref.fallback_controls), (t.fallback_point, ref.fallback_point),
+              (t.control_levels, ref.control_levels)]
+    for k in ref.clouds:
+        a, b = t.clouds[k], ref.clouds[k]
+        arrays += [(a.points, b.points), (a.controls, b.controls), (a.cost, b.cost), (a.paths, b.paths)]
+    for k in ref.values:
+        a, b = t.values[k], ref.values[k]
+        arrays += [(a.V, b.V)] + ([(a.V_T, b.V_T)] if b.V_T is not None else [])
+    return all(np.array_equal(x, y) for x, y in arrays)
 
 
 def _status_kb(field: str) -> int:
@@ -76,12 +92,8 @@ def _child(path: str, wfd: int, use_tracemalloc: bool, clean: str) -> None:
     if use_tracemalloc:
         tracemalloc.start()
     try:
-        t = load_tables(path)
-        same = t.attrs == ref.attrs and all(
-            np.array_equal(getattr(t, k), getattr(ref, k))
-            for k in ("V", "cloud_points", "cloud_controls", "cloud_cost", "cloud_paths", "fallback_controls",
-                      "fallback_point"))
-        out = "accepted, same content" if same else "accepted, content differs"
+        t = load_tables(path, lazy=LAZY)
+        out = "accepted, same content" if same_content(t, ref) else "accepted, content differs"
     except ArtifactError as e:
         out = f"ArtifactError ({e.check})"
     except BaseException as e:  # noqa: BLE001 -- what the bench counts
@@ -192,7 +204,8 @@ def _pct(v, q):
 
 def report(res: dict, tables: Path) -> str:
     size = res["file_bytes"]
-    lines = [f"# tamper bench: {tables} ({size} bytes, {res['metadata_bytes']} of them HDF5 metadata)", ""]
+    lines = [f"# tamper bench: {tables} ({size} bytes, {res['metadata_bytes']} of them HDF5 metadata)"
+             + (", lazy loads" if LAZY else ""), ""]
     for mode, r in res["results"].items():
         rows = r["rows"]
         c = Counter(x["outcome"] for x in rows)
@@ -231,7 +244,10 @@ def main(argv=None) -> int:
     p.add_argument("--json", type=Path, default=None, help="also write every row to this JSON file")
     p.add_argument("--tracemalloc-every", type=int, default=10,
                    help="trace Python allocations in every K-th child (slower; 0: never)")
+    p.add_argument("--lazy", action="store_true", help="load with load_tables(lazy=True) (memory-mapped)")
     a = p.parse_args(argv)
+    global LAZY
+    LAZY = a.lazy
     modes = [m for m in a.modes.split(",") if m]
     if any(m not in MODES for m in modes):
         p.error(f"--modes: choose from {MODES}")

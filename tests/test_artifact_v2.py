@@ -288,7 +288,8 @@ def test_middle_merge_keeps_the_same_indices_as_the_middle_slice_net(lagged, tmp
     assert len(keep) == sliced.points.shape[1] <= union.points.shape[1]
 
 
-@pytest.mark.skipif(not hasattr(models, "Lauv"), reason="asmpc.models.lauv not there yet")
+@pytest.mark.skipif(not hasattr(models, "Lauv") or not (EXAMPLES / "lauv.toml").exists(),
+                    reason="asmpc.models.lauv or examples/lauv.toml not there yet")
 def test_tiny_lauv_build(tmp_path):
     from asmpc.offline import build_tables
     from tests.conftest import edit_toml

@@ -1,6 +1,6 @@
 """The versioned HDF5 contract between the offline compiler and the online runtime.
 
-``layout`` names every group, dataset and attribute of schema v1 (documented in
+``layout`` names every group, dataset and attribute of schema v2 (documented in
 ``docs/artifact_schema.md``); ``seal`` is the header in the HDF5 user block (whole-file
 SHA-256, optional Ed25519 signature) checked before HDF5 parses anything; ``io`` writes
 artifacts atomically with a SHA-256 digest per dataset and reads them back, refusing

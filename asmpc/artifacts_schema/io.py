@@ -673,7 +673,7 @@ def _stream_seal(path, fd, size, trusted_keys):
                                                  f"({'truncated' if have < s.payload_bytes else 'bytes added'})")
     whole, payload = hashlib.sha256(), hashlib.sha256()
     blocks = []
-    chunk = 256 * LAZY_BLOCK_BYTES
+    chunk = 64 * LAZY_BLOCK_BYTES            # 256 KiB per read
     off = 0
     while off < size:
         b = os.pread(fd, min(chunk, size - off), off)
