@@ -4,8 +4,9 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 TABLES := build/unicycle.h5
+AUV_TABLES := build/lauv.h5 build/remus100.h5
 
-.PHONY: install demo test test-all bench accuracy clean tamper fuzz
+.PHONY: install demo demo-auv test test-all bench accuracy clean tamper fuzz
 
 install: $(STAMP)
 
@@ -19,10 +20,22 @@ $(TABLES): examples/unicycle.toml $(wildcard asmpc/offline/*.py asmpc/artifacts_
 	mkdir -p build
 	$(BIN)/asmpc-build examples/unicycle.toml -o $(TABLES)
 
+build/%.h5: examples/%.toml $(wildcard asmpc/offline/*.py asmpc/artifacts_schema/*.py asmpc/models/*.py) $(STAMP)
+	mkdir -p build
+	$(BIN)/asmpc-build $< -o $@ --quiet
+
 demo: $(TABLES)
 	$(BIN)/asmpc-run examples/unicycle.toml --scenario examples/thesis_5_6_2.toml \
 		--tables $(TABLES) --table --plot build/thesis_5_6_2.png --log build/thesis_5_6_2.csv
 	@echo "plot: build/thesis_5_6_2.png   log: build/thesis_5_6_2.csv"
+
+# the LAUV and REMUS 100 transits in a Gauss-Markov current (issue 9): JSON and plots in build/
+demo-auv: $(AUV_TABLES)
+	$(BIN)/asmpc-run examples/lauv.toml --scenario examples/lauv_transit_current.toml --tables build/lauv.h5 \
+		--plot build/lauv_transit_current.png --json > build/lauv_transit_current.json
+	$(BIN)/asmpc-run examples/remus100.toml --scenario examples/remus100_transit_current.toml \
+		--tables build/remus100.h5 --plot build/remus100_transit_current.png --json > build/remus100_transit_current.json
+	@echo "build/lauv_transit_current.{json,png}  build/remus100_transit_current.{json,png}"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
@@ -30,8 +43,10 @@ test: $(STAMP)
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -q -m ''
 
-bench: $(TABLES)
-	$(BIN)/python benchmarks/bench_online.py --tables $(TABLES)
+bench: $(TABLES) $(AUV_TABLES)
+	$(BIN)/python benchmarks/bench_online.py --tables $(TABLES) --auv $(AUV_TABLES)
+	$(BIN)/python benchmarks/slice_accuracy.py build/lauv.h5
+	$(BIN)/python benchmarks/slice_accuracy.py build/remus100.h5
 	$(BIN)/python benchmarks/bench_offline.py --tables $(TABLES)
 	$(BIN)/python benchmarks/bench_campaign.py --tables $(TABLES)
 

@@ -80,12 +80,51 @@ def bench_asmpc(tables_path, repeats):
     return out
 
 
+def bench_auv(tables_path, repeats):
+    """The step of a dynamic AUV (sliced clouds): random full states over the table's range,
+    velocities over the slice grid, a random current of up to 0.3 m/s, no obstacles."""
+    import os
+    from asmpc.online import Controller, load_tables
+    tb = load_tables(tables_path)
+    ctl = Controller(tb)
+    c = tb.clouds[tb.cloud_name]
+    pose_axes, vel_axes = tb.symmetry["pose_axes"], tb.symmetry["velocity_axes"]
+    R = 0.8 * ctl.position_range_m
+    rng = np.random.default_rng(1)
+    n = len(tb.state_names)
+    states = np.zeros((repeats, n))
+    states[:, pose_axes[0]] = rng.uniform(-R, R, repeats)
+    states[:, pose_axes[1]] = rng.uniform(-R, R, repeats)
+    states[:, pose_axes[2]] = rng.uniform(-np.pi, np.pi, repeats)
+    for j, a in enumerate(vel_axes):
+        states[:, a] = rng.uniform(c.slice_lower[j], c.slice_upper[j], repeats)
+    ang = rng.uniform(-np.pi, np.pi, repeats)
+    spd = rng.uniform(0.0, 0.3, repeats)
+    currents = [(float(v * np.cos(a)), float(v * np.sin(a))) for v, a in zip(spd, ang)]
+    sts = [tuple(float(x) for x in s) for s in states]
+    target = (0.0, 0.0, 0.0)
+    for s, cur in zip(sts[:200], currents):
+        ctl.step(s, target, current=cur)
+    ts, counts = [], {}
+    for s, cur in zip(sts, currents):
+        t0 = time.perf_counter()
+        d = ctl.step(s, target, current=cur)
+        ts.append(time.perf_counter() - t0)
+        counts[d.status.value] = counts.get(d.status.value, 0) + 1
+    b = tb.attrs.get("/build", {})
+    return {"step": np.asarray(ts), "statuses": counts, "model": tb.model_name, "slices": c.points.shape[0],
+            "points": c.points.shape[1], "selection": c.selection,
+            "value_axes": [tb.state_names[a] for a in tb.values[tb.value_name].state_axes],
+            "table_mb": os.path.getsize(tables_path) / 2 ** 20, "build_s": float(b.get("seconds", float("nan")))}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--tables", required=True, help="default tables (build/unicycle.h5)")
     ap.add_argument("--repeats", type=int, default=5000, help="AS-MPC steps timed")
     ap.add_argument("--nmpc-steps", type=int, default=150, help="NMPC closed-loop steps timed")
     ap.add_argument("--json", default="build/bench.json", help="where to write the figures")
+    ap.add_argument("--auv", nargs="*", default=[], help="AUV tables (build/lauv.h5 build/remus100.h5): step rows")
     a = ap.parse_args(argv)
 
     from baselines import run_nmpc, run_osqp
@@ -98,6 +137,11 @@ def main(argv=None):
     rows.append(("AS-MPC step, 10,000 obstacles (array)", res["step_10k_obstacles_array"]))
     rows.append(("AS-MPC step, 10,000 obstacles (list)", res["step_10k_obstacles_list"]))
     rows.append(("AS-MPC step, cold cache", res["step_cold"]))
+    auv = []
+    for path in a.auv:
+        r = bench_auv(path, a.repeats)
+        auv.append(r)
+        rows.append((f"AUV {r['model']} step ({r['slices']}x{r['points']}, current)", r["step"]))
     for N in (5, 20):
         t, _ = run_osqp(N)
         rows.append((f"OSQP condensed linear MPC, Np={N}", t))
@@ -119,6 +163,18 @@ def main(argv=None):
     for name, counts in res["statuses"].items():
         print(f"  {name:28s} {counts}")
     out["statuses"] = res["statuses"]
+    if auv:
+        print("\nAUV tables (targets: step p50 <= 60 µs on the issue's 2-core reference; table <= 64 MB; "
+              "build <= 2 min):")
+        for r in auv:
+            p50 = pct(r["step"], 50)
+            print(f"  {r['model']:10s} {r['slices']} slices x {r['points']} points ({r['selection']}), V over "
+                  f"{'/'.join(r['value_axes'])}: step p50 {p50:.1f} µs ({p50 / pct(res['step'], 50):.2f}x the "
+                  f"unicycle's in this run), p99 {pct(r['step'], 99):.1f}, p99.9 {pct(r['step'], 99.9):.1f}; "
+                  f"table {r['table_mb']:.1f} MB ({'met' if r['table_mb'] <= 64 else 'MISSED'}); build "
+                  f"{r['build_s']:.1f} s ({'met' if r['build_s'] <= 120 else 'MISSED'}); statuses {r['statuses']}")
+        out["auv"] = [{k: v for k, v in r.items() if k != "step"} | {"p50_us": pct(r["step"], 50),
+                      "p99_us": pct(r["step"], 99), "p999_us": pct(r["step"], 99.9)} for r in auv]
     b = res["budget_us"]
     print(f"budget targets: p99.9 with 20 obstacles <= {b:.0f} µs "
           f"({'met' if pct(res['step_20_obstacles'], 99.9) <= b else 'MISSED'}); 10,000 obstacles max <= 1.5 x budget: "

@@ -89,7 +89,12 @@ def test_unwritable_outputs_and_a_start_outside_the_table_exit_2(small_build, sm
     r = cli("run", small_cfg_file, "--scenario", EXAMPLES / "thesis_5_6_2.toml", "--tables", small_build.path,
             "--log", blocker / "x.csv")
     assert r.returncode == 2 and "cannot write" in r.stderr
+    # a start 100 m from the target, far outside the ±12 m grid: flown towards a carrot on the
+    # straight leg (the simulation engine's rule for targets beyond Controller.position_range_m)
     far = tmp_path / "far.toml"
-    far.write_text((EXAMPLES / "thesis_5_6_2.toml").read_text().replace("start = [0.0, 0.0, 0.0]", "start = [-90.0, 0.0, 0.0]"))
-    r = cli("run", small_cfg_file, "--scenario", far, "--tables", small_build.path)
-    assert r.returncode == 2 and "outside the tables' grid" in r.stderr
+    far.write_text((EXAMPLES / "thesis_5_6_2.toml").read_text().replace("start = [0.0, 0.0, 0.0]", "start = [-90.0, 0.0, 0.0]")
+                   .replace("time_limit_s = 60.0", "time_limit_s = 300.0"))
+    r = cli("run", small_cfg_file, "--scenario", far, "--tables", small_build.path, "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["reached"] and out["carrot_steps"] > 0 and out["statuses"].get("out_of_table", 0) == 0
