@@ -485,3 +485,19 @@ def test_tables_with_value_replaces_the_default_value(small_tables):
     t = small_tables.with_value(small_tables.V + 1.0)
     np.testing.assert_array_equal(t.V, small_tables.V + 1.0)
     assert t.cloud is small_tables.cloud and small_tables.V.flags.writeable is False
+
+
+def test_lazy_load_checks_the_signature_before_streaming(multi, tmp_path):
+    from asmpc.artifacts_schema import generate_key_pair
+    a, a_pub = generate_key_pair(tmp_path / "a")
+    b, b_pub = generate_key_pair(tmp_path / "b")
+    seal_file(multi, signing_key=a)
+    t = load_tables(multi, trusted_keys=[a_pub], lazy=True)
+    assert t.signed_by == load_tables(multi, trusted_keys=[a_pub]).signed_by is not None
+    with pytest.raises(ArtifactError) as e:
+        load_tables(multi, trusted_keys=[b_pub], lazy=True)
+    assert e.value.check == "untrusted_key"
+    seal_file(multi)
+    with pytest.raises(ArtifactError) as e:
+        load_tables(multi, trusted_keys=[a_pub], lazy=True)
+    assert e.value.check == "unsigned"
