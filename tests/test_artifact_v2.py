@@ -288,12 +288,12 @@ def test_middle_merge_keeps_the_same_indices_as_the_middle_slice_net(lagged, tmp
     assert len(keep) == sliced.points.shape[1] <= union.points.shape[1]
 
 
-@pytest.mark.skipif(not hasattr(models, "Lauv") or not (EXAMPLES / "lauv.toml").exists(),
-                    reason="asmpc.models.lauv or examples/lauv.toml not there yet")
+@pytest.mark.skipif(not hasattr(models, "Lauv") or not (EXAMPLES / "lauv_pose.toml").exists(),
+                    reason="asmpc.models.lauv or examples/lauv_pose.toml not there yet")
 def test_tiny_lauv_build(tmp_path):
     from asmpc.offline import build_tables
     from tests.conftest import edit_toml
-    text = (EXAMPLES / "lauv.toml").read_text()
+    text = (EXAMPLES / "lauv_pose.toml").read_text()
     text = edit_toml(text, levels="[2, 3]", segments="1", reference_levels="[3, 5]")
     text = text.replace("points = [81, 81, 36]", "points = [21, 21, 12]").replace("points = [5, 7]", "points = [2, 3]")
     cfg = load_vehicle_config("lauv.toml", text=text)

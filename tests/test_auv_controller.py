@@ -1,4 +1,4 @@
-"""The controller on a dynamic AUV (the LAUV of examples/lauv.toml, on a small grid): the cloud
+"""The controller on a dynamic AUV (the LAUV of examples/lauv_pose.toml and lauv.toml, on small grids): the cloud
 chosen for the sampled body velocities against the dynamics integrated from those velocities,
 the current shift against the plant's drift, and bad input.
 
@@ -25,7 +25,7 @@ def lauv(tmp_path_factory):
     from asmpc.config import load_vehicle_config
     from asmpc.offline import build_tables
     from asmpc.online import Controller, load_tables
-    text = edit_toml((EXAMPLES / "lauv.toml").read_text(), levels="[3, 5]", points="[25, 25, 12]",
+    text = edit_toml((EXAMPLES / "lauv_pose.toml").read_text(), levels="[3, 5]", points="[25, 25, 12]",
                      lower="[-20.0, -20.0, -3.141592653589793]", upper="[20.0, 20.0, 3.141592653589793]",
                      reference_levels="[3, 7]")
     d = tmp_path_factory.mktemp("lauv")
@@ -136,3 +136,38 @@ def test_bad_state_current_and_clamped_velocities(lauv):
     d = ctl.step((-10.0, 0.0, 0.0, 3.0, 0.0), t)            # u above every slice
     assert d.status.value == "ok" and "slice grid" in d.message
     assert ctl.value((-10.0, 0.0, 0.0, 1.2, 0.0), t) > 0
+
+
+@pytest.fixture(scope="module")
+def lauv_full(tmp_path_factory):
+    """examples/lauv.toml: V over (x, y, ψ, u, r), on a small grid."""
+    from asmpc.config import load_vehicle_config
+    from asmpc.offline import build_tables
+    from asmpc.online import Controller, load_tables
+    text = edit_toml((EXAMPLES / "lauv.toml").read_text(), levels="[3, 5]", points="[17, 17, 12, 3, 3]",
+                     lower="[-12.0, -12.0, -3.141592653589793, 0.8, -0.6]",
+                     upper="[12.0, 12.0, 3.141592653589793, 1.9, 0.6]", reference_levels="[3, 7]")
+    d = tmp_path_factory.mktemp("lauv_full")
+    (d / "lauv.toml").write_text(text)
+    cfg = load_vehicle_config(d / "lauv.toml")
+    tables = load_tables(build_tables(cfg, d / "lauv.h5").path)
+    return cfg, tables, Controller(tables, budget_us=1e7)
+
+
+def test_full_value_table_over_pose_and_velocities(lauv_full):
+    cfg, tables, ctl = lauv_full
+    assert tables.value.state_axes == (0, 1, 2, 3, 4)
+    for s in _states(20, 5, tables):
+        s = (0.6 * s[0], 0.6 * s[1]) + s[2:]
+        d = ctl.step(s, (0.0, 0.0, 0.0))
+        assert d.status.value == "ok", d.message
+        dpos, dh, du, dr = _errors(d.predicted_state, _fly(cfg.model, s, d))
+        assert dpos <= POS_M and dh <= HEAD_RAD and du <= U_MPS and dr <= R_RADPS
+        # V at the state takes its velocities: a vehicle already turning the wrong way is farther
+        assert math.isfinite(ctl.value(s, (0.0, 0.0, 0.0)))
+    # a turn rate beyond the value grid's r axis is edge-extended, not "outside the table"
+    d = ctl.step((-8.0, 0.0, 0.0, 1.2, 0.9), (0.0, 0.0, 0.0))
+    assert d.status.value == "ok", d.message
+    # V depends on the body velocities: heading at the target, slow is worse than fast
+    slow, fast = ctl.value((-8.0, 0.0, 0.0, 0.8, 0.0), (0.0, 0.0, 0.0)), ctl.value((-8.0, 0.0, 0.0, 1.9, 0.0), (0.0, 0.0, 0.0))
+    assert slow > fast

@@ -37,7 +37,7 @@ def _brute_force_time(cfg, z, steps=6):
     for k in range(steps):
         u = U[seqs[:, k]]
         for j in range(SUB):
-            x = rk4_step(cfg.model.f, x, u, H / SUB, np)
+            x = rk4_step(lambda z, uu, xp: cfg.model.f(z, uu, None, xp), x, u, H / SUB, np)
             inside = (np.hypot(x[:, 0], x[:, 1]) <= TOL_P) & (np.abs(wrap_angle(x[:, 2])) <= TOL_H)
             T = np.where(np.isinf(T) & inside, (k * SUB + j + 1) * H / SUB, T)
     return T.min()

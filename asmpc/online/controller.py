@@ -28,7 +28,7 @@ from typing import Iterable, Optional, Sequence, Union
 import numpy as np
 
 from asmpc.numerics.simplex import SimplexInterpolator
-from asmpc.online.cloud_values import CloudValues, HaloTable, se2_grid_bounds
+from asmpc.online.cloud_values import CloudValues, HaloTable
 from asmpc.online.decision import Decision, Status
 from asmpc.online.frames import GridBounds, as_pose, relative_pose, wrap as _wrap
 from asmpc.online.inputs import local_obstacles, parse_obstacles, parse_pose, parse_vector, path_clearance
@@ -185,6 +185,17 @@ class Controller:
         cols = list(axes)
         gpts = np.stack([s.points[:, cols].T for s in self._slices])            # (P, ng, N)
         gcost = np.stack([s.cost for s in self._slices])                         # (P, N)
+        # points whose end velocities leave the slice grid lead to states the tables do not
+        # describe (the next step would fly a clamped slice): they cost v_max more, so they are
+        # chosen only when no other point is left (a soft state constraint, docs/design.md)
+        self._leaves = np.zeros((P, self._N), dtype=bool)
+        if P > 1:
+            lo_v, hi_v = np.asarray(cloud.slice_lower, float), np.asarray(cloud.slice_upper, float)
+            tol = 0.02 * np.maximum(hi_v - lo_v, 1e-9)
+            for p_, sl in enumerate(self._slices):
+                end = sl.points[:, list(vel_axes)]
+                self._leaves[p_] = np.any((end < lo_v - tol) | (end > hi_v + tol), axis=1)
+            gcost = gcost + value.v_max * self._leaves
         self._gpts, self._gcost = gpts, gcost
         self._blend = P > 1 and self._selector.selection == "interpolate"
         if self._blend:          # per interpolation cell, the corner slices stacked for one matmul
@@ -203,10 +214,17 @@ class Controller:
             A[j, -1] = -self._lo[j] * self._inv[j]
         self._map = A
         # grid-unit bounds of every slice moved anywhere in the table
-        lo_b, hi_b = se2_grid_bounds(grid, np.concatenate([g.T for g in gpts])[:, [self._gx, self._gy, self._gpsi]])
+        # pose axes as se2_grid_bounds does: any rotation of the cloud about any point of the table
+        allp = np.concatenate([g.T for g in gpts])
+        inv = np.asarray(self._inv)
+        top = np.where(grid.periodic, np.asarray(grid.shape, float), np.asarray(grid.shape, float) - 1.0)
+        reach_xy = float(np.sqrt(allp[:, self._gx] ** 2 + allp[:, self._gy] ** 2).max())
         g_low, g_high = np.zeros(ng), np.zeros(ng)
-        for b, j in enumerate((self._gx, self._gy, self._gpsi)):
-            g_low[j], g_high[j] = lo_b[b], hi_b[b]
+        for j in (self._gx, self._gy):
+            g_low[j], g_high[j] = -reach_xy * inv[j] - 1e-9, top[j] + reach_xy * inv[j] + 1e-9
+        j = self._gpsi
+        g_low[j] = allp[:, j].min() * inv[j] - 1e-9
+        g_high[j] = top[j] + allp[:, j].max() * inv[j] + 1e-9
         for j, _a in self._vel_rows:
             g_low[j] = (gpts[:, j].min() - self._lo[j]) * self._inv[j] - 1e-9
             g_high[j] = (gpts[:, j].max() - self._lo[j]) * self._inv[j] + 1e-9
@@ -227,7 +245,9 @@ class Controller:
         self._use(self._slices[mid])
         self._entry_on = self._entry.enabled()
         self._entry_r2 = (self._entry.reach + self._entry.tol_p) ** 2
-        self._grid_bounds = GridBounds(grid)
+        # only the position axes decide "outside the table": velocity axes of a full value table
+        # are edge-extended (a velocity beyond the grid takes the value at its edge)
+        self._grid_bounds = GridBounds(grid, (self._gx, self._gy, self._gpsi))
         self._v_max = value.v_max
         self._nan = np.full(n_state, np.nan)
         self._t_names = tuple(getattr(tables, "state_names", ()))
@@ -255,11 +275,12 @@ class Controller:
 
     @property
     def position_range_m(self) -> float:
-        """The largest distance to the target [m] the value grid covers in every direction
-        (its smaller half-extent over x and y): a caller with a farther waypoint gives the
-        controller a nearer target on the leg (a carrot)."""
+        """How far ahead on a leg a caller may place the target [m]: 0.7 of the value grid's
+        smaller half-extent over x and y, so that a vehicle off the leg (cross-track error) or
+        drifting in a current still has the target inside the table. A caller with a farther
+        waypoint gives the controller this nearer target on the leg (a carrot)."""
         g = self._value.grid
-        return float(min(-g.lower[self._gx], g.upper[self._gx], -g.lower[self._gy], g.upper[self._gy]))
+        return 0.7 * float(min(-g.lower[self._gx], g.upper[self._gx], -g.lower[self._gy], g.upper[self._gy]))
 
     # ------------------------------------------------------------------ helpers
     def _world(self, state, sample, drift=None):

@@ -32,8 +32,10 @@ def relative_pose(state, target):
 class GridBounds:
     """Membership of a relative pose in the bounds of a grid's non-periodic axes."""
 
-    def __init__(self, grid):
-        self._axes = [(i, grid.lower[i], grid.upper[i]) for i in range(grid.ndim) if not grid.periodic[i]]
+    def __init__(self, grid, axes=None):
+        """``axes``: the grid axes checked (default: every non-periodic one)."""
+        self._axes = [(i, grid.lower[i], grid.upper[i]) for i in range(grid.ndim)
+                      if not grid.periodic[i] and (axes is None or i in axes)]
 
     def contains(self, e) -> bool:
         return all(lo <= e[i] <= hi for i, lo, hi in self._axes)
