@@ -279,10 +279,15 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
         _fail(f"{scenario}: {problems[0]} (obstacles are world-frame circles; start outside every obstacle "
               f"and its clearance margin runtime.obstacle_margin_m = {ctl.obstacle_margin_m} m, target clear)")
     from asmpc.sim.engine import first_target
-    e0 = ctl.relative_pose(sc.start, first_target(sc, getattr(ctl, "position_range_m", None), cfg.model))
+    e0 = ctl.relative_pose(sc.start, first_target(sc, getattr(ctl, "position_range_m", None), cfg.model,
+                                                  getattr(ctl, "carrot_m", None)))
     g = tables.grid
-    outside = [f"{tables.state_names[i]} = {e0[i]:.2f} not in [{g.lower[i]}, {g.upper[i]}]"
-               for i in range(g.ndim) if not g.periodic[i] and not g.lower[i] <= e0[i] <= g.upper[i]]
+    # the position axes of the value grid (a grid over pose + velocities edge-extends the velocities)
+    pose_axes = tuple(getattr(tables, "symmetry", None) and tables.symmetry["pose_axes"] or (0, 1, 2))
+    axes = tuple(getattr(getattr(tables, "value", None), "state_axes", range(g.ndim)))
+    rel = {pose_axes[0]: e0[0], pose_axes[1]: e0[1]}
+    outside = [f"{tables.state_names[a]} = {rel[a]:.2f} not in [{g.lower[i]}, {g.upper[i]}]"
+               for i, a in enumerate(axes) if a in rel and not g.lower[i] <= rel[a] <= g.upper[i]]
     if outside:
         _fail(f"{scenario}: the start relative to the target is outside the tables' grid ({'; '.join(outside)}); "
               f"widen value.lower/upper in {config} or move the start")

@@ -138,5 +138,5 @@ def run_nmpc(start, target, steps: int = 150, N: int = 20):
     for _ in range(steps):
         u, dt = nm.step(x, np.asarray(target, float))
         times.append(dt)
-        x = rk4_integrate(model.f, x, u, 0.1, 10)
+        x = rk4_integrate(lambda z, uu, xp: model.f(z, uu, None, xp), x, u, 0.1, 10)
     return np.asarray(times), x

@@ -20,7 +20,7 @@ def test_pontryagin_reference_is_consistent_with_our_unicycle():
         J, U = value(prob, e)
         x = e.copy()
         for u in U:
-            x = rk4_integrate(m.f, x, u, dt, 10)
+            x = rk4_integrate(lambda z, uu, xp: m.f(z, uu, None, xp), x, u, dt, 10)
         ours = 0.5 * (prob.Q[0] * x[0] ** 2 + prob.Q[1] * x[1] ** 2 + prob.Q[2] * x[2] ** 2) + \
             0.5 * dt * np.sum(U ** 2 * np.array(prob.R))
         assert ours == pytest.approx(J, abs=1e-9)

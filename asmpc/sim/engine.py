@@ -17,7 +17,7 @@ previous waypoint, or the start, to it).
 
 Carrot: if the controller has ``position_range_m`` and the waypoint is farther than that from
 the vehicle, the controller is given a carrot target on the leg instead: at distance
-R = position_range_m from the vehicle, ahead of its projection onto the leg (the point of the
+R = ``controller.carrot_m`` (default: the range; the runtime's is 0.7 of it) from the vehicle, ahead of its projection onto the leg (the point of the
 leg at arc length s + sqrt(R² − e²), s the projection, e the cross-track distance, clamped to
 the waypoint); heading the leg's direction. Farther than R off the leg (e ≥ R) the carrot is
 the point at distance R towards the projection. Reaching is always checked against the
@@ -103,15 +103,15 @@ def nominal_speed(scenario, model) -> float | None:
     return float(v) if v else None
 
 
-def first_target(scenario, range_m=None, model=None) -> tuple:
+def first_target(scenario, range_m=None, model=None, carrot_m=None) -> tuple:
     """The first target the controller is given at the start (waypoint or carrot pose)."""
     wps = resolve_waypoints(scenario)
     sym = getattr(model, "symmetry", None)
     ix, iy = (tuple(sym.pose_axes)[:2] if sym is not None and len(getattr(sym, "pose_axes", ())) >= 3 else (0, 1))
     x, y = float(scenario.start[ix]), float(scenario.start[iy])
     w = wps[0]
-    if range_m:
-        c = carrot_point(x, y, x, y, w[0], w[1], float(range_m))
+    if range_m and math.hypot(w[0] - x, w[1] - y) > range_m:
+        c = carrot_point(x, y, x, y, w[0], w[1], float(carrot_m or range_m))
         if c is not None:
             return c
     return (w[0], w[1], w[2])
@@ -158,6 +158,8 @@ class Agent:
         self.estimate_std = float(cur.estimate_std_mps) if cur is not None else 0.0
         self.est_rng = np.random.default_rng([int(cur.seed) if cur is not None else 0, 1])
         self.range_m = getattr(controller, "position_range_m", None)
+        # a carrot goes a little nearer than the range (room for cross-track error and drift)
+        self.carrot_m = getattr(controller, "carrot_m", self.range_m)
         self.state_names = tuple(plant.model.state_names)
         self.control_names = tuple(plant.model.control_names)
 
@@ -236,9 +238,10 @@ class Agent:
     # -- decisions ------------------------------------------------------------------------------
     def _target(self, x):
         w = self.waypoints[self.k]
-        if self.range_m is not None and self.range_m > 0:
+        if self.range_m is not None and self.range_m > 0 and \
+                math.hypot(w[0] - float(x[self.ix]), w[1] - float(x[self.iy])) > self.range_m:
             ax, ay = self.leg_starts[self.k]
-            c = carrot_point(float(x[self.ix]), float(x[self.iy]), ax, ay, w[0], w[1], float(self.range_m))
+            c = carrot_point(float(x[self.ix]), float(x[self.iy]), ax, ay, w[0], w[1], float(self.carrot_m))
             if c is not None:
                 self.carrot_steps += 1
                 return c
