@@ -243,6 +243,7 @@ class Controller:
         self._full_ns = 50_000.0                 # running estimates of the evaluation [ns]
         self._chunk_ns = 50_000.0
         self._use(self._slices[mid])
+        self._multi = P > 1
         self._entry_on = self._entry.enabled()
         self._entry_r2 = (self._entry.reach + self._entry.tol_p) ** 2
         # only the position axes decide "outside the table": velocity axes of a full value table
@@ -294,13 +295,14 @@ class Controller:
         """World state reached from ``state`` by the body-frame cloud state ``sample`` (pose
         axes: displacement; velocity axes: absolute), plus a world ``drift`` (dx, dy) [m]."""
         ix, iy, ipsi = self._pose_axes
-        c, s = math.cos(state[ipsi]), math.sin(state[ipsi])
-        out = np.array(sample, dtype=float)
-        dx, dy = sample[ix], sample[iy]
+        th = state[ipsi]
+        c, s = math.cos(th), math.sin(th)
+        out = sample.tolist() if type(sample) is np.ndarray else list(sample)     # Python floats: cheaper
+        dx, dy = out[ix], out[iy]
         out[ix] = state[ix] + c * dx - s * dy + (0.0 if drift is None else drift[0])
         out[iy] = state[iy] + s * dx + c * dy + (0.0 if drift is None else drift[1])
-        out[ipsi] = _wrap(state[ipsi] + sample[ipsi])
-        return out
+        out[ipsi] = _wrap(th + out[ipsi])
+        return np.array(out)
 
     def _fallback(self, status, t0, state=None, message="", escape_from=None):
         """The documented fallback (see :class:`Decision`). With ``escape_from`` (obstacles
@@ -508,7 +510,7 @@ class Controller:
             return self._fallback(Status.INVALID_OBSTACLES, t0, full,
                                   f"obstacles must be an iterable of (x, y, radius >= 0) triples of real "
                                   f"finite numbers: {why}")
-        notes = self._select(full) if len(self._slices) > 1 else ""
+        notes = self._select(full) if self._multi else ""
         if obs is not None:
             # far centres dropped or made local (nothing below can overflow); inside = contains s
             reach = self._reach + self.obstacle_margin_m + 1.0
@@ -661,7 +663,7 @@ class Controller:
         k = self._replan_k
         ctl = self._controls[i] if k == self._n_samples else self._controls[i][:self._replan_segs]
         dur = k * self._sample_s
-        pred = self._world(s, self._sample_at(i, k),
+        pred = self._world(s, self._pred_list[i] if self._loaded != -1 else self._sample_at(i, k),
                            None if current is None else (current[0] * dur, current[1] * dur))
         elapsed = (time.perf_counter_ns() - t0) / 1e3
         if elapsed > self.budget_us:
