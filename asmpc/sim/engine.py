@@ -266,7 +266,7 @@ class Agent:
             return
         x = self.plant.x
         sample = x + self.s_std * self.rng.standard_normal(self.n)
-        target = self._target(x)
+        target = self._target(sample)      # the carrot from what the vehicle measures, like the controller
         est = self._current_estimate(x)
         if est is None:
             d = self.controller.step(sample, target, self.obstacles)
