@@ -268,12 +268,32 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
                                  show_table, budget_us, max_wall_s, monte_carlo, seed, workers, executor,
                                  run_index, quiet)
     tt = tables.target or {}
-    if tt.get("kind") == "pose" and (sc.position_tolerance_m < tt.get("position_tolerance_m", 0) or
-                                     sc.heading_tolerance_rad < tt.get("heading_tolerance_rad", 0)):
-        click.echo(f"warning: {scenario}: the mission's tolerances ({sc.position_tolerance_m} m, "
-                   f"{sc.heading_tolerance_rad} rad) are tighter than the target set the tables were built for "
-                   f"({tt.get('position_tolerance_m')} m, {tt.get('heading_tolerance_rad')} rad): the controller "
-                   "stops steering once inside the latter", err=True)
+    if tt.get("kind") == "pose":
+        from asmpc.sim.engine import resolve_waypoints
+        tp, th = float(tt.get("position_tolerance_m", 0)), float(tt.get("heading_tolerance_rad", 0))
+        for k, w in enumerate(resolve_waypoints(sc)):
+            tighter = ([f"position {w[3]:g} m < {tp:g} m"] if w[3] < tp - 1e-12 else []) + \
+                      ([f"heading {w[4]:g} rad < {th:g} rad"] if w[4] < th - 1e-9 else [])
+            if tighter:
+                which = f"waypoint {k + 1}" if getattr(sc, "waypoints", ()) else "the mission"
+                click.echo(f"warning: {scenario}: {which}'s tolerance is tighter than the target set the tables "
+                           f"were built for ({', '.join(tighter)}): the controller stops steering once inside "
+                           "the latter", err=True)
+    cur = getattr(sc, "current", None)
+    cap = getattr(ctl, "MAX_CURRENT_MPS", None)
+    if cur is not None and cap is not None and cur.kind != "none" and cur.estimate != "none":
+        import math as _m
+        std = 0.0 if cur.kind == "constant" or cur.sigma == 0 else \
+            (cur.sigma / _m.sqrt(2 * cur.mu_per_s) if cur.mu_per_s > 0 else _m.inf)
+        top = min(abs(cur.speed_mps) + 3 * std, cur.speed_max_mps if cur.kind != "constant" else _m.inf)
+        if abs(top) + 3 * cur.estimate_std_mps > cap or cur.shear_axis != "none":
+            click.echo(f"warning: {scenario}: current estimates above {cap:g} m/s (current.speed_mps, "
+                       f"speed_max_mps, shear or estimate noise) are capped at {cap:g} m/s for the controller "
+                       "(Controller.MAX_CURRENT_MPS; counted in current_capped_steps)" if abs(top) + 3 *
+                       cur.estimate_std_mps > cap else
+                       f"warning: {scenario}: with shear the current grows along {cur.shear_axis}: estimates "
+                       f"above {cap:g} m/s are capped for the controller (counted in current_capped_steps)",
+                       err=True)
     problems = mission_problems(sc, ctl.obstacle_margin_m, sc.position_tolerance_m)
     if problems:
         _fail(f"{scenario}: {problems[0]} (obstacles are world-frame circles; start outside every obstacle "

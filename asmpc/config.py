@@ -1113,6 +1113,8 @@ def _plant(r: "_Reader", n_controls: int | None) -> PlantConfig:
     p = r.table("plant")
     lag = p.boolean("lag", True)
     lag_s = p.get("lag_s", None)
+    if lag_s is not None and not lag:
+        raise p.error("lag_s", lag_s, "no lag_s with plant.lag = false (lag_s sets the lags that plant.lag = true applies)")
     if lag_s is not None:
         if n_controls is None:
             lag_s = p.vector("lag_s", low=0, high=MAX_TIME_S)

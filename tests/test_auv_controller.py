@@ -171,3 +171,22 @@ def test_full_value_table_over_pose_and_velocities(lauv_full):
     # V depends on the body velocities: heading at the target, slow is worse than fast
     slow, fast = ctl.value((-8.0, 0.0, 0.0, 0.8, 0.0), (0.0, 0.0, 0.0)), ctl.value((-8.0, 0.0, 0.0, 1.9, 0.0), (0.0, 0.0, 0.0))
     assert slow > fast
+
+
+def test_a_slice_axis_with_one_value_does_not_mask_the_cloud(tmp_path):
+    """[cloud.slices] may fix an axis (points = 1): end velocities off that value are not
+    'leaving the slice grid' (the soft constraint would otherwise penalise nearly every point)."""
+    from asmpc.config import load_vehicle_config
+    from asmpc.offline import build_tables
+    from asmpc.online import Controller, load_tables
+    text = edit_toml((EXAMPLES / "lauv_pose.toml").read_text(), levels="[2, 5]", segments="1",
+                     points="[15, 15, 8]", lower="[-10.0, -10.0, -3.141592653589793]",
+                     upper="[10.0, 10.0, 3.141592653589793]", reference_levels="[3, 5]")
+    text = text.replace("lower = [0.8, -0.6]", "lower = [0.8, 0.0]").replace("upper = [1.9, 0.6]", "upper = [1.9, 0.0]") \
+        .replace("points = [5, 7]", "points = [3, 1]")
+    (tmp_path / "l.toml").write_text(text)
+    tables = load_tables(build_tables(load_vehicle_config(tmp_path / "l.toml"), tmp_path / "l.h5").path)
+    ctl = Controller(tables, budget_us=1e7)
+    assert ctl._leaves.mean() < 0.2, ctl._leaves.mean()
+    d = ctl.step((-6.0, 3.0, 0.0, 1.2, 0.0), (0.0, 0.0, 0.0))
+    assert d.status.value == "ok" and abs(d.controls[0][1]) > 0     # it steers towards the target

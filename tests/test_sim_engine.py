@@ -315,3 +315,19 @@ def test_waypoint_defaults_and_the_target_of_a_waypoint_mission(tmp_path):
                   'sigma = 0.01\nspeed_max_mps = 0.3\nseed = 5\n[plant]\nlag = false\n', n_controls=2)
     assert sc.current.kind == "gauss_markov" and sc.current.seed == 5 and sc.current.estimate == "true"
     assert sc.plant.lag is False
+
+
+def test_current_estimates_beyond_the_controllers_cap_are_capped(small_build, small_config, tmp_path):
+    """A 6 m/s current: the plant flows in it, the controller is told at most its
+    MAX_CURRENT_MPS (never invalid_current), and the capped decisions are counted."""
+    from asmpc.config import load_scenario_config
+    from asmpc.online import Controller, load_tables
+    from asmpc.sim import run_mission
+    p = tmp_path / "fast.toml"
+    p.write_text('[mission]\nstart = [0.0, 0.0, 0.0]\ntarget = [8.0, 0.0, 0.0]\nposition_tolerance_m = 0.5\n'
+                 'heading_tolerance_rad = 3.14\ntime_limit_s = 4.0\nsim_dt_s = 0.05\n'
+                 '[current]\nkind = "constant"\nspeed_mps = 6.0\ndirection_rad = 1.0\n')
+    sc = load_scenario_config(p)
+    res = run_mission(Controller(load_tables(small_build.path), budget_us=1e7), small_config.model, small_config.cost, sc)
+    assert "invalid_current" not in res.statuses
+    assert res.current_capped_steps == res.steps > 0

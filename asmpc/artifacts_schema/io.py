@@ -577,9 +577,11 @@ def _read_verified(path, f, file_bytes, cap):
         raise ArtifactError(path, "format", f"format attribute is {fmt!r}, expected {FORMAT!r}")
     ver = root.get("schema_version", None)
     if not isinstance(ver, int) or isinstance(ver, bool) or ver != SCHEMA_VERSION:
+        newer = isinstance(ver, int) and not isinstance(ver, bool) and ver > SCHEMA_VERSION
         raise ArtifactError(path, "schema_version",
-                            f"schema_version is {ver!r}: rebuild it with asmpc-build "
-                            f"(this runtime reads schema {SCHEMA_VERSION})")
+                            f"schema_version is {ver!r}: " +
+                            ("written by a newer asmpc: upgrade asmpc to read it " if newer else
+                             "rebuild it with asmpc-build ") + f"(this runtime reads schema {SCHEMA_VERSION})")
     if "manifest_json" not in root:
         raise ArtifactError(path, "layout", "attribute /@manifest_json is missing")
     try:

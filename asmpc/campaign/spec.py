@@ -172,7 +172,9 @@ def _kind(r: _Reader, index: int, n: int) -> Kind:
     weight = int(r.number("weight", 1, integer=True, low=1, high=1000))
     target = r.get("target", None)
     if target is not None:
-        target = tuple(map(float, r.vector("target", n)))
+        # a pose (x, y, heading), or n numbers as mission.target accepts (only the pose is used)
+        target = tuple(map(float, r.vector("target", 3 if isinstance(target, list) and len(target) == 3 else n)))[:3] \
+            if n != 3 else tuple(map(float, r.vector("target", n)))
         if any(abs(x) > MAX_WORLD_M for x in target):
             raise r.error("target", list(target), f"a pose within ±{MAX_WORLD_M:g} m")
     ranges = starts = None

@@ -189,11 +189,16 @@ class Controller:
         # describe (the next step would fly a clamped slice): they cost v_max more, so they are
         # chosen only when no other point is left (a soft state constraint, docs/design.md)
         self._leaves = np.zeros((P, self._N), dtype=bool)
-        if P > 1:
-            lo_v, hi_v = np.asarray(cloud.slice_lower, float), np.asarray(cloud.slice_upper, float)
-            tol = 0.02 * np.maximum(hi_v - lo_v, 1e-9)
+        # (axes with one slice value are not a grid: every end velocity is "off" them, so they
+        # are left out of the test)
+        spread = [j for j, n_ in enumerate(cloud.slice_points) if n_ > 1]
+        if P > 1 and spread:
+            lo_v = np.asarray(cloud.slice_lower, float)[spread]
+            hi_v = np.asarray(cloud.slice_upper, float)[spread]
+            tol = 0.02 * (hi_v - lo_v)
+            cols = [vel_axes[j] for j in spread]
             for p_, sl in enumerate(self._slices):
-                end = sl.points[:, list(vel_axes)]
+                end = sl.points[:, cols]
                 self._leaves[p_] = np.any((end < lo_v - tol) | (end > hi_v + tol), axis=1)
             gcost = gcost + value.v_max * self._leaves
         self._gpts, self._gcost = gpts, gcost

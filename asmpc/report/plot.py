@@ -104,7 +104,7 @@ def plot_mission(path, result, tables, scenario, title: str = "") -> None:
     status = "reached" if result.reached else "NOT reached"
     extra = f", waypoints {result.waypoints_reached}/{result.n_waypoints}" if getattr(result, "n_waypoints", 1) > 1 else ""
     ax.set_title(title or f"{scenario.name}: {status} in {result.sim_time_s:.1f} s{extra}, "
-                 f"cost {result.realized_cost:.2f} (V predicted {result.predicted_cost:.2f})", fontsize=9)
+                 f"cost {result.realized_cost:.2f} (V predicted " + (f"{result.predicted_cost:.2f}" if math.isfinite(result.predicted_cost) else "n/a: a target beyond the table") + ")", fontsize=9)
     ax.legend(loc="best", fontsize=7)
     ax.grid(alpha=0.3)
 

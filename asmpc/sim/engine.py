@@ -160,6 +160,7 @@ class Agent:
         self.range_m = getattr(controller, "position_range_m", None)
         # a carrot goes a little nearer than the range (room for cross-track error and drift)
         self.carrot_m = getattr(controller, "carrot_m", self.range_m)
+        self.current_capped = 0          # decisions whose current estimate was capped (see _current_estimate)
         self.state_names = tuple(plant.model.state_names)
         self.control_names = tuple(plant.model.control_names)
 
@@ -248,15 +249,25 @@ class Agent:
         return (w[0], w[1], w[2])
 
     def _current_estimate(self, x):
+        """The estimate given to the controller, its speed capped at the controller's
+        ``MAX_CURRENT_MPS`` (a faster estimate would be refused as invalid_current; the plant
+        still flows in the true current). Capped estimates are counted in ``current_capped``."""
         if self.estimate == "none":
             return None
         px, py = float(x[self.ix]), float(x[self.iy])
         if self.estimate == "mean":
-            return tuple(map(float, self.field.mean_at(px, py)))
-        cx, cy = self.field.at(px, py)
-        if self.estimate_std > 0:
-            e = self.estimate_std * self.est_rng.standard_normal(2)
-            cx, cy = cx + e[0], cy + e[1]
+            cx, cy = map(float, self.field.mean_at(px, py))
+        else:
+            cx, cy = self.field.at(px, py)
+            if self.estimate_std > 0:
+                e = self.estimate_std * self.est_rng.standard_normal(2)
+                cx, cy = cx + e[0], cy + e[1]
+        cap = getattr(self.controller, "MAX_CURRENT_MPS", math.inf)
+        sp = math.hypot(cx, cy)
+        if sp > cap:
+            k = cap / sp * (1.0 - 1e-12)
+            cx, cy = cx * k, cy * k
+            self.current_capped += 1
         return float(cx), float(cy)
 
     def decide(self) -> None:
@@ -366,6 +377,7 @@ class Agent:
             waypoints=[tuple(w) for w in self.waypoints], leg_starts=list(self.leg_starts),
             leg_times_s=list(self.leg_times), leg_lengths_m=legs, nominal_speed_mps=self.nominal_speed_mps,
             cross_track_m=np.asarray(self.xte, float), carrot_steps=self.carrot_steps,
+            current_capped_steps=self.current_capped,
             samples=self.samples, saturated_samples=self.saturated, clamped_samples=self.clamped,
             saturated_by_control={nm: int(c) for nm, c in zip(self.control_names, self.sat_by)},
             limit_violations=self.violations, control_lower=p.lower.tolist(), control_upper=p.upper.tolist(),

@@ -66,6 +66,7 @@ class MissionResult:
     nominal_speed_mps: float | None = None
     cross_track_m: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)   # per sample
     carrot_steps: int = 0                   # decisions given a carrot target instead of the waypoint
+    current_capped_steps: int = 0           # decisions whose current estimate was capped at Controller.MAX_CURRENT_MPS
     # plant
     samples: int = 0
     saturated_samples: int = 0
@@ -113,6 +114,7 @@ class MissionResult:
             "leg_time_ratio_p50": float(np.median(ratios)) if ratios else None,
             "cross_track_m": _pcts(self.cross_track_m, (50, 95)),
             "carrot_steps": int(self.carrot_steps),
+            "current_capped_steps": int(self.current_capped_steps),
             "samples": int(self.samples),
             "saturated_samples": int(self.saturated_samples),
             "clamped_samples": int(self.clamped_samples),
