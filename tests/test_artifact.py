@@ -72,8 +72,8 @@ def test_wrong_schema_version_is_refused(small_build, tmp_path):
     with h5py.File(dst, "r+") as f:
         f.attrs["schema_version"] = SCHEMA_VERSION + 1
     seal_file(dst)
-    with pytest.raises(ArtifactError, match=r"schema_version is 3: rebuild it with asmpc-build "
-                                            r"\(this runtime reads schema 2\)") as e:
+    with pytest.raises(ArtifactError, match=r"schema_version is 3: written by a newer asmpc: upgrade asmpc to "
+                                            r"read it \(this runtime reads schema 2\)") as e:
         load_tables(dst)
     assert e.value.check == "schema_version"
 
