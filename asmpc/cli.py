@@ -279,6 +279,22 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
                 click.echo(f"warning: {scenario}: {which}'s tolerance is tighter than the target set the tables "
                            f"were built for ({', '.join(tighter)}): the controller stops steering once inside "
                            "the latter", err=True)
+    plant = getattr(sc, "plant", None)
+    if plant is not None and plant.actuator_start is not None:
+        lo_u, hi_u = cfg.model.control_bounds()
+        for i, v in enumerate(plant.actuator_start):
+            if not lo_u[i] - 1e-9 * max(1.0, abs(lo_u[i])) <= v <= hi_u[i] + 1e-9 * max(1.0, abs(hi_u[i])):
+                _fail(f"{scenario}: plant.actuator_start = {list(plant.actuator_start)}: expected "
+                      f"{cfg.model.control_names[i]} within the model's bounds [{lo_u[i]:g}, {hi_u[i]:g}] "
+                      f"{cfg.model.control_units[i]}")
+    cl = getattr(tables, "cloud", None)
+    if cl is not None and getattr(cl, "slice_axes", ()):
+        for j, a in enumerate(cl.slice_axes):
+            v = sc.start[a] if a < len(sc.start) else None
+            if v is not None and not cl.slice_lower[j] - 1e-9 <= v <= cl.slice_upper[j] + 1e-9:
+                click.echo(f"warning: {scenario}: mission.start {tables.state_names[a]} = {v:g} is outside the "
+                           f"cloud's slice grid [{cl.slice_lower[j]:g}, {cl.slice_upper[j]:g}]: the controller uses "
+                           "the slice at the edge until the vehicle is back inside", err=True)
     cur = getattr(sc, "current", None)
     cap = getattr(ctl, "MAX_CURRENT_MPS", None)
     if cur is not None and cap is not None and cur.kind != "none" and cur.estimate != "none":
