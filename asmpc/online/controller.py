@@ -206,6 +206,9 @@ class Controller:
         if self._blend:          # per interpolation cell, the corner slices stacked for one matmul
             self._stack_pts = slice_stack(gpts.reshape(P, -1), self._selector)     # (cells, 2^k, ng*N)
             self._stack_cost = slice_stack(gcost, self._selector)                  # (cells, 2^k, N)
+            # the states where decisions end, per cell and corner: (cells, 2^k, N, n)
+            self._stack_pred = slice_stack(np.stack([np.asarray(sl.pred_list) for sl in self._slices]),
+                                           self._selector)
         # the frame map: grid units g = A [p; 1], built from the symmetry once
         self._lo = [float(v) for v in self._interp.lower]
         self._inv = [float(v) for v in self._interp.inv_spacing]
@@ -340,14 +343,8 @@ class Controller:
         if self._loaded != -1:
             return self._slice.full_paths[i, k] if k != self._replan_k else self._pred_list[i]
         sel = self._selector
-        if k == self._replan_k:          # Python floats: a few corners of one point
-            out = [0.0] * self._n
-            for w, p in zip(sel.weights.tolist(), sel.index):
-                if w:
-                    row = self._slices[p].pred_list[i]
-                    for j in range(self._n):
-                        out[j] += w * row[j]
-            return out
+        if k == self._replan_k:          # one product of the corner weights with the precomputed stack
+            return np.dot(self._wbuf[0], self._stack_pred[sel.cell, :, i])
         return sum(w * self._slices[p].full_paths[i, k] for w, p in zip(sel.weights.tolist(), sel.index) if w)
 
     def _pose(self, state):
