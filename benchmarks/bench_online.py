@@ -115,7 +115,7 @@ def bench_auv(tables_path, repeats):
     return {"step": np.asarray(ts), "statuses": counts, "model": tb.model_name, "slices": c.points.shape[0],
             "points": c.points.shape[1], "selection": c.selection,
             "value_axes": [tb.state_names[a] for a in tb.values[tb.value_name].state_axes],
-            "table_mb": os.path.getsize(tables_path) / 2 ** 20, "build_s": float(b.get("seconds", float("nan")))}
+            "table_mb": os.path.getsize(tables_path) / 1e6, "build_s": float(b.get("seconds", float("nan")))}
 
 
 def main(argv=None):
