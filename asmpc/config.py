@@ -304,6 +304,7 @@ class CloudConfig:
     slice_points: tuple[int, ...] = ()
     selection: str = "interpolate"        # how the runtime picks a cloud: "interpolate" | "nearest"
     merge: str = "union"                  # ε-net over slices: "union" (of every slice's net) | "middle"
+    margins: bool = False                 # store each point's distance to the cloud's boundary (/clouds/<name>/margin)
 
     @property
     def n_slices(self) -> int:
@@ -445,7 +446,9 @@ class VehicleConfig:
                       "slices": None if not cl.slice_points else {
                           "lower": f(cl.slice_lower), "upper": f(cl.slice_upper),
                           "points": [int(x) for x in cl.slice_points], "selection": cl.selection,
-                          "merge": cl.merge}},
+                          "merge": cl.merge},
+                      # only when on, so the canonical hash of every config without it is unchanged
+                      **({"margins": True} if cl.margins else {})},
             "runtime": {"budget_us": float(self.runtime.budget_us), "chunk_size": int(self.runtime.chunk_size),
                         "fallback_control": f(self.runtime.fallback_control),
                         "obstacle_margin_m": float(self.runtime.obstacle_margin_m),
@@ -923,7 +926,8 @@ def load_vehicle_config(path, text: str | None = None) -> VehicleConfig:
                            f"and 1 on an axis whose bounds are equal")
     slices = _slices(cl, model, velocity_axes)
     cloud = CloudConfig(tuple(map(float, res)), tuple(ref),
-                        float(cl.number("heading_scale_m", 1.0, low=0, high=MAX_WORLD_M)), **slices)
+                        float(cl.number("heading_scale_m", 1.0, low=0, high=MAX_WORLD_M)), **slices,
+                        margins=cl.boolean("margins", False))
     cl.check_unknown()
 
     backward = None

@@ -46,7 +46,8 @@ CLOUD_DATASETS = {
               "intermediate states of each path, start included, per slice"),
 }
 CLOUD_OPTIONAL_DATASETS = {
-    "margin": ("float", "(P, N)", "m", "per-point margin (reserved)"),
+    "margin": ("float", "(P, N)", "m", "each point's distance to the cloud's boundary over the pose axes "
+               "(asmpc/offline/margins.py; written with cloud.margins = true)"),
 }
 
 #: datasets of every value table /values/<name>/

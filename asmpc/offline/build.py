@@ -150,6 +150,15 @@ def build_tables(cfg: VehicleConfig, out: str | os.PathLike, *, progress: bool =
     N = sliced.points.shape[1]
     say(f"cloud: {N} points per slice after merging, {P} slice(s) ({t_cloud:.1f} s); "
         f"Hausdorff estimate {d_h:.3f} vs bound {bound:.3f}")
+    margin = None
+    if cfg.cloud.margins:
+        from asmpc.offline.margins import margins_for
+        tm = time.perf_counter()
+        margin = margins_for(cfg, sliced.points)
+        t_margin = time.perf_counter() - tm
+        say(f"margins: distance to the cloud's boundary over the pose axes, largest {margin.max():.3f} m "
+            f"(median over slices of each slice's largest: {float(np.median(margin.max(axis=1))):.3f} m), "
+            f"{t_margin:.2f} s")
 
     problem = problem_from_config(cfg)
     bar = _Progress(progress, problem.max_iterations)
@@ -257,6 +266,9 @@ def build_tables(cfg: VehicleConfig, out: str | os.PathLike, *, progress: bool =
         f"{cg}/cost": sliced.cost, f"{cg}/paths": sliced.paths,
         "/runtime/fallback_controls": fb_seq[0], "/runtime/fallback_point": fb_paths[0, 0, -1],
     }
+    if margin is not None:
+        datasets[f"{cg}/margin"] = margin
+        attrs["/build"]["margin_seconds"] = t_margin
     if horizon_tables is not None:
         attrs[vg]["kind"] = "finite_horizon"
         attrs[vg]["times_s"] = horizon_tables.times_s

@@ -52,7 +52,7 @@ class CloudTable:
     delta_s: float = 0.0
     segments: int = 1
     time_s: float = 0.0                             # time of the end points [s] (Δ)
-    margin: np.ndarray | None = field(default=None, repr=False)   # (P, N) reserved
+    margin: np.ndarray | None = field(default=None, repr=False)   # (P, N) distance to the boundary [m], or None
     attrs: dict = field(default_factory=dict, repr=False)
 
     @property
