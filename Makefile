@@ -57,8 +57,9 @@ tamper: $(TABLES)
 
 # >= 1e5 Controller.step calls over every input class (benchmarks/fuzz_runtime.py, seeded): exceptions,
 # OK decisions into an obstacle, statuses per class; exit 1 if any check fails. FUZZ_ARGS=--json etc.
-fuzz: $(TABLES)
+fuzz: $(TABLES) $(AUV_TABLES)
 	$(BIN)/python benchmarks/fuzz_runtime.py --tables $(TABLES) --calls 120000 $(FUZZ_ARGS)
+	$(BIN)/python benchmarks/fuzz_auv.py $(AUV_TABLES) --calls 21000
 
 clean:
 	rm -rf build .pytest_cache
