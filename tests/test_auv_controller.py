@@ -190,3 +190,17 @@ def test_a_slice_axis_with_one_value_does_not_mask_the_cloud(tmp_path):
     assert ctl._leaves.mean() < 0.2, ctl._leaves.mean()
     d = ctl.step((-6.0, 3.0, 0.0, 1.2, 0.0), (0.0, 0.0, 0.0))
     assert d.status.value == "ok" and abs(d.controls[0][1]) > 0     # it steers towards the target
+
+
+def test_chunked_evaluation_of_blended_slices_matches_one_pass(lauv):
+    """A tight budget evaluates the cloud in chunks: the chunks hold the same blended points
+    as the one-pass evaluator (copied when the budget forces chunking), so the choice is the same."""
+    from asmpc.online import Controller
+    _cfg, tables, one = lauv
+    chunked = Controller(tables, budget_us=1e7, chunk_size=64)
+    for s in _states(25, 7, tables):
+        chunked._full_ns = 1e15            # the one-pass estimate no longer fits: chunks
+        a = one.step(s, (0.0, 0.0, 0.0), [(50.0, 50.0, 1.0)])     # an obstacle far away: the general path
+        b = chunked.step(s, (0.0, 0.0, 0.0), [(50.0, 50.0, 1.0)])
+        assert a.index == b.index and a.value == pytest.approx(b.value, abs=1e-9)
+        assert b.evaluated == a.evaluated == len(tables.cloud.controls)
