@@ -32,7 +32,7 @@ from asmpc.online.cloud_values import CloudValues, HaloTable
 from asmpc.online.decision import Decision, Status
 from asmpc.online.frames import GridBounds, as_pose, relative_pose, wrap as _wrap
 from asmpc.online.inputs import local_obstacles, parse_obstacles, parse_pose, parse_vector, path_clearance
-from asmpc.online.slices import SliceSelector, cloud_view, slice_stack, symmetry_of, value_view
+from asmpc.online.slices import SliceSelector, cloud_view, cloud_view_margin, slice_stack, symmetry_of, value_view
 from asmpc.online.tables import Tables
 from asmpc.online.clock import work_ns
 from asmpc.online.cloud_order import coarse_to_fine_order
@@ -112,8 +112,21 @@ class Controller:
 
     def __init__(self, tables: Tables, budget_us: float | None = None, chunk_size: int | None = None,
                  obstacle_margin_m: float | None = None, replan_s: float | None = None,
-                 detour_slack_m: float | None = None, detours: bool = True):
+                 detour_slack_m: float | None = None, detours: bool = True, mode: str = "as",
+                 gamma_m: float = 0.0, n_gamma: int = 1):
         self.tables = tables
+        # RAS-MPC (SPEC §7, experimental): choose z* among points with margin >= gamma_m, decide
+        # for Δ / n_gamma, and correct n_gamma - 1 times inside Δ (:meth:`correct`)
+        if mode not in ("as", "ras"):
+            raise ValueError(f"mode must be 'as' or 'ras', got {mode!r}")
+        self.mode, self.gamma_m, self.n_gamma = mode, float(gamma_m), int(n_gamma)
+        if mode == "ras":
+            if not (self.n_gamma >= 1 and math.isfinite(self.gamma_m) and self.gamma_m >= 0):
+                raise ValueError(f"n_gamma must be >= 1 and gamma_m >= 0, got {n_gamma!r}, {gamma_m!r}")
+            if self.gamma_m > 0 and getattr(cloud_view_margin(tables), "size", 0) == 0:
+                raise ValueError("mode 'ras' with gamma_m > 0 needs cloud margins in the tables "
+                                 "(build with [cloud] margins = true)")
+            replan_s = tables.delta_s / self.n_gamma if replan_s is None else replan_s
         self.obstacle_margin_m = float(tables.obstacle_margin_m if obstacle_margin_m is None else obstacle_margin_m)
         self.budget_us = float(tables.budget_us if budget_us is None else budget_us)
         self.chunk_size = int(tables.chunk_size if chunk_size is None else chunk_size)
@@ -157,6 +170,8 @@ class Controller:
         self._controls.setflags(write=False)
         self._N = len(order)
         self._order_list = [int(v) for v in order]      # Decision.index: the artifact's order
+        self._inv_order = {v: i for i, v in enumerate(self._order_list)}
+        self.last_plan = None                            # RAS: z* of the last step (world)
         samples = cloud.paths.shape[2]
         self._sample_s = cloud.delta_s / (samples - 1)
         self._segment_s = cloud.delta_s / cloud.segments
@@ -201,6 +216,13 @@ class Controller:
                 end = sl.points[:, cols]
                 self._leaves[p_] = np.any((end < lo_v - tol) | (end > hi_v + tol), axis=1)
             gcost = gcost + value.v_max * self._leaves
+        if self.mode == "ras" and self.gamma_m > 0:
+            # the γ-shrunk set: points closer than γ to the cloud's boundary cost v_max more
+            mg = np.asarray(cloud_view_margin(tables), float)[:, order]          # (P, N), controller order
+            if float(mg.max()) < self.gamma_m:
+                raise ValueError(f"gamma_m = {self.gamma_m:g} m is larger than the largest margin in the cloud "
+                                 f"({float(mg.max()):.3g} m): no point could ever be chosen")
+            gcost = gcost + value.v_max * (mg < self.gamma_m)
         self._gpts, self._gcost = gpts, gcost
         self._blend = P > 1 and self._selector.selection == "interpolate"
         if self._blend:          # per interpolation cell, the corner slices stacked for one matmul
@@ -259,6 +281,7 @@ class Controller:
         self._grid_bounds = GridBounds(grid, (self._gx, self._gy, self._gpsi))
         self._v_max = value.v_max
         self._nan = np.full(n_state, np.nan)
+        self._heading_scale = float(tables.attrs.get("/cloud", {}).get("heading_scale_m", 1.0))
         self._t_names = tuple(getattr(tables, "state_names", ()))
 
     #: the largest current estimate the step accepts [m/s] (the halo is sized for it)
@@ -449,6 +472,65 @@ class Controller:
             self._parts.load(self._full_pts, self._full_cost)
             self._parts_loaded = self._loaded
 
+    # ------------------------------------------------------------------ RAS corrections
+    def _remember_plan(self, state, d, current):
+        """RAS: the world state at Δ of the point the step chose (z*), or None for a fallback."""
+        self.last_plan = None
+        if d.is_fallback or d.index < 0:
+            return
+        full = parse_vector(state, self._n)[0]
+        i = self._inv_order.get(int(d.index))
+        if full is None or i is None:
+            return
+        c = parse_vector(current, 2)[0] if current is not None else None
+        D = self._delta_s
+        self.last_plan = self._world(full, self._sample_at(i, self._n_samples),
+                                     None if not c else (c[0] * D, c[1] * D))
+
+    def correct(self, state: PoseLike, plan_state, remaining_s: float, current=None) -> Decision:
+        """RAS-MPC's feasibility-only correction (SPEC §7 step 5, experimental): from the sampled
+        ``state``, the cloud path whose state ``remaining_s`` from now lies nearest the planned
+        end state ``plan_state`` (world, from the last :meth:`step`; pose metric with heading
+        weighted like the Hausdorff distance, the current's drift over ``remaining_s`` included),
+        applied for Δ / n_gamma. Never raises (a fallback with the status saying why)."""
+        t0 = time.perf_counter_ns()
+        try:
+            full, why = parse_vector(state, self._n)
+            if why is not None:
+                return self._fallback(Status.INVALID_STATE, t0, None, f"state: {why}")
+            z, why = parse_vector(plan_state, self._n)
+            if why is not None:
+                return self._fallback(Status.INVALID_TARGET, t0, full, f"plan state: {why}")
+            cx = cy = 0.0
+            if current is not None:
+                c, why = parse_vector(current, 2)
+                if why is not None or math.hypot(c[0], c[1]) > self.MAX_CURRENT_MPS:
+                    return self._fallback(Status.INVALID_CURRENT, t0, full, f"current: {why or 'too fast'}")
+                cx, cy = c
+            if self._multi:
+                self._select(full)
+            s = self._pose(full)
+            k = int(round(min(max(remaining_s, self._sample_s), self._delta_s) / self._sample_s))
+            ix, iy, ipsi = self._pose_axes
+            zx, zy = z[ix] - cx * remaining_s - s[0], z[iy] - cy * remaining_s - s[1]
+            cb, sb = math.cos(s[2]), math.sin(s[2])
+            bx, by = cb * zx + sb * zy, -sb * zx + cb * zy
+            dpsi = _wrap(z[ipsi] - s[2])
+            P = self._slice.paths
+            hs = self._heading_scale
+            d2 = (P[:, k, 0] - bx) ** 2 + (P[:, k, 1] - by) ** 2 + (hs * (np.remainder(P[:, k, 2] - dpsi + math.pi,
+                                                                                     2 * math.pi) - math.pi)) ** 2
+            i = int(np.argmin(d2))
+            kk = self._replan_k
+            dur = kk * self._sample_s
+            segs = min(len(self._controls[i]), int(math.ceil(dur / self._segment_s - 1e-9)))
+            pred = self._world(full, self._slice.full_paths[i, kk], (cx * dur, cy * dur) if cx or cy else None)
+            return Decision(self._controls[i][:segs], self._segment_s, pred, math.nan, self._order_list[i], Status.OK,
+                            (time.perf_counter_ns() - t0) / 1e3, self._N,
+                            f"ras correction: {math.sqrt(float(d2[i])):.3g} from the plan", duration_s=dur)
+        except Exception as exc:
+            return self._fallback(Status.INTERNAL_ERROR, t0, None, f"{type(exc).__name__}: {exc}"[:300])
+
     # ------------------------------------------------------------------ the step
     def step(self, state: PoseLike, target: PoseLike, obstacles: ObstaclesLike = (), current=None) -> Decision:
         """One AS-MPC decision for the full ``state`` (n values: x, y, ψ and the model's body
@@ -463,7 +545,10 @@ class Controller:
         """
         t0 = time.perf_counter_ns()
         try:
-            return self._step(t0, state, target, obstacles, current)
+            d = self._step(t0, state, target, obstacles, current)
+            if self.mode == "ras":
+                self._remember_plan(state, d, current)
+            return d
         except Exception as exc:   # the control loop must never see an exception
             try:                   # nothing here may raise either: parse_vector never does
                 try:

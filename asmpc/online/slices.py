@@ -125,6 +125,13 @@ def cloud_view(tables) -> CloudView:
                      (), (), (), (), "nearest", float(tables.delta_s), int(tables.segments))
 
 
+def cloud_view_margin(tables):
+    """The default cloud's per-point margins (P, N) [m], or an empty array when the tables have none."""
+    clouds = getattr(tables, "clouds", None)
+    m = getattr(clouds[tables.cloud_name], "margin", None) if clouds else None
+    return np.zeros((0, 0)) if m is None else np.asarray(m)
+
+
 def value_view(tables) -> ValueView:
     """The default value table of ``tables`` (schema 2: ``tables.values[tables.value_name]``)."""
     values = getattr(tables, "values", None)
@@ -161,4 +168,5 @@ def slice_stack(values: np.ndarray, selector: SliceSelector) -> np.ndarray:
     return np.ascontiguousarray(np.stack(out))
 
 
-__all__ = ["SliceSelector", "CloudView", "ValueView", "cloud_view", "value_view", "symmetry_of", "slice_stack"]
+__all__ = ["SliceSelector", "CloudView", "ValueView", "cloud_view", "cloud_view_margin", "value_view", "symmetry_of",
+           "slice_stack"]

@@ -161,6 +161,8 @@ class Agent:
         # a carrot goes a little nearer than the range (room for cross-track error and drift)
         self.carrot_m = getattr(controller, "carrot_m", self.range_m)
         self.current_capped = 0          # decisions whose current estimate was capped (see _current_estimate)
+        # RAS-MPC corrections left inside the current Δ, the plan's end state, time to its end
+        self.ras_left, self.ras_plan, self.ras_k, self.ras_remaining, self.corrections = 0, None, -1, 0.0, 0
         self.state_names = tuple(plant.model.state_names)
         self.control_names = tuple(plant.model.control_names)
 
@@ -279,10 +281,24 @@ class Agent:
         sample = x + self.s_std * self.rng.standard_normal(self.n)
         target = self._target(sample)      # the carrot from what the vehicle measures, like the controller
         est = self._current_estimate(x)
-        if est is None:
+        ras = getattr(self.controller, "mode", "as") == "ras"
+        corrected = False
+        if ras and self.ras_left > 0 and self.ras_k == self.k and self.ras_plan is not None:
+            # RAS-MPC: a feasibility-only correction towards the plan's end state (SPEC §7 step 5)
+            d = self.controller.correct(sample, self.ras_plan, self.ras_remaining, current=est)
+            self.ras_left -= 1
+            self.ras_remaining -= d.hold_s
+            self.corrections += 1
+            corrected = True
+        elif est is None:
             d = self.controller.step(sample, target, self.obstacles)
         else:
             d = self.controller.step(sample, target, self.obstacles, current=est)
+        if ras and not corrected:
+            plan = getattr(self.controller, "last_plan", None)
+            self.ras_plan, self.ras_k = plan, self.k
+            self.ras_left = self.controller.n_gamma - 1 if plan is not None else 0
+            self.ras_remaining = self.controller.tables.delta_s - d.hold_s
         self.steps += 1
         self.step_us.append(d.elapsed_us)
         self.statuses[d.status.value] = self.statuses.get(d.status.value, 0) + 1
