@@ -314,27 +314,8 @@ def _kind(mode) -> str:
 
 def read_file_bytes(path, max_bytes=None) -> bytearray:
     """The whole file, read once, after ``os.stat`` says it is a regular file under the cap."""
-    cap = _max_bytes(max_bytes)
+    fd, size = _open_regular(path, _max_bytes(max_bytes))
     try:
-        st = os.stat(path)
-    except FileNotFoundError:
-        raise ArtifactError(path, "exists", "no such file") from None
-    except OSError as e:
-        raise ArtifactError(path, "exists", f"cannot stat: {e.strerror or e}") from None
-    if not stat.S_ISREG(st.st_mode):
-        raise ArtifactError(path, "regular", f"{_kind(st.st_mode)}, not a regular file")
-    try:
-        # O_NONBLOCK: should the path be swapped for a FIFO after the stat, open does not block
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
-    except OSError as e:
-        raise ArtifactError(path, "readable", f"cannot open: {e.strerror or e}") from None
-    try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            raise ArtifactError(path, "regular", f"{_kind(st.st_mode)}, not a regular file")
-        size = st.st_size
-        if size > cap:
-            raise ArtifactError(path, "size", f"{size} bytes, over the {cap}-byte cap (ASMPC_MAX_ARTIFACT_BYTES)")
         buf = bytearray(size)
         view, got = memoryview(buf), 0
         while got < size:
@@ -634,7 +615,7 @@ def _block_digest(b) -> bytes:
 
 
 def _open_regular(path, cap):
-    """(fd, size) of a regular file under the cap, opened without blocking (as read_file_bytes)."""
+    """(fd, size) of a regular file under the cap, opened without blocking (eager and lazy reads)."""
     try:
         st = os.stat(path)
     except FileNotFoundError:
@@ -644,6 +625,7 @@ def _open_regular(path, cap):
     if not stat.S_ISREG(st.st_mode):
         raise ArtifactError(path, "regular", f"{_kind(st.st_mode)}, not a regular file")
     try:
+        # O_NONBLOCK: should the path be swapped for a FIFO after the stat, open does not block
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
     except OSError as e:
         raise ArtifactError(path, "readable", f"cannot open: {e.strerror or e}") from None
@@ -653,6 +635,9 @@ def _open_regular(path, cap):
             raise ArtifactError(path, "regular", f"{_kind(st.st_mode)}, not a regular file")
         if st.st_size > cap:
             raise ArtifactError(path, "size", f"{st.st_size} bytes, over the {cap}-byte cap (ASMPC_MAX_ARTIFACT_BYTES)")
+    except OSError as e:
+        os.close(fd)
+        raise ArtifactError(path, "readable", f"cannot read: {e.strerror or e}") from None
     except BaseException:
         os.close(fd)
         raise

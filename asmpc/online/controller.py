@@ -149,13 +149,14 @@ class Controller:
         self._n = cloud.points.shape[2]                     # states
         n_state = self._n
         self.n_states = n_state
-        if tuple(cloud.slice_axes) != tuple(vel_axes[:len(cloud.slice_axes)]) or \
-                (len(cloud.slice_axes) and tuple(cloud.slice_axes) != tuple(vel_axes)):
+        if tuple(cloud.slice_axes) not in ((), tuple(vel_axes)):
             raise ValueError(f"cloud slice axes {cloud.slice_axes} are not the model's velocity axes {vel_axes}")
         grid = value.grid
         axes = tuple(value.state_axes)                      # the state axis of each grid axis
         self._grid_axes = axes
         self._pose_grid = axes == tuple(pose_axes)           # V over the pose only (in the pose axes' order)
+        # per grid axis: (True, index into the relative pose e) or (False, index into the state)
+        self._qmap = [(True, pose_axes.index(a)) if a in pose_axes else (False, a) for a in axes]
         ng = len(axes)
         self._interp = SimplexInterpolator(grid, np)      # single-point queries (value())
         self._Vp = self._interp.pad(value.V)
@@ -411,9 +412,7 @@ class Controller:
     def _query(self, s, e):
         """The grid point of a full state ``s`` with relative pose ``e``: e on the pose axes,
         the state's own values on the velocity axes."""
-        ix, iy, ipsi = self._pose_axes
-        rel = {ix: e[0], iy: e[1], ipsi: e[2]}
-        return tuple(rel[a] if a in rel else s[a] for a in self._grid_axes)
+        return tuple(e[j] if rel else s[j] for rel, j in self._qmap)
 
     def value(self, state: PoseLike, target: PoseLike, time_to_go_s: float | None = None) -> float:
         """Interpolated V at ``state`` for ``target`` (NaN if invalid or outside the table; never raises).
@@ -468,7 +467,7 @@ class Controller:
 
     def _sync_parts(self):
         """Copy the evaluator's current points into the chunked evaluator (rarely needed)."""
-        if self._parts_loaded is None or len(self._slices) > 1 and self._parts_loaded != self._loaded:
+        if self._parts_loaded != self._loaded:       # None after every slice selection
             self._parts.load(self._full_pts, self._full_cost)
             self._parts_loaded = self._loaded
 

@@ -78,6 +78,20 @@ class SliceSelector:
                 self.index[c] = base + off
         return near, clamped
 
+def slice_grid_values(lower, upper, points) -> list:
+    """The slice grid's values per velocity axis (1-D arrays); slice p is row-major over them."""
+    return [np.linspace(lo, hi, k) for lo, hi, k in zip(lower, upper, points)]
+
+
+def slice_grid_states(lower, upper, points) -> np.ndarray:
+    """(P, k) initial velocities of the slices, row-major (``np.ravel_multi_index`` order)."""
+    vals = slice_grid_values(lower, upper, points)
+    if not vals:
+        return np.zeros((1, 0))
+    mesh = np.meshgrid(*vals, indexing="ij")
+    return np.stack([m.ravel() for m in mesh], axis=-1)
+
+
 # ---------------------------------------------------------------- views of the tables
 @dataclass(frozen=True)
 class CloudView:

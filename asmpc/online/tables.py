@@ -69,15 +69,13 @@ class CloudTable:
 
     def slice_values(self) -> list[np.ndarray]:
         """The slice grid's values per slice axis (1-D arrays)."""
-        return [np.linspace(lo, hi, k) for lo, hi, k in zip(self.slice_lower, self.slice_upper, self.slice_points)]
+        from asmpc.online.slices import slice_grid_values
+        return slice_grid_values(self.slice_lower, self.slice_upper, self.slice_points)
 
     def slice_states(self) -> np.ndarray:
         """(P, len(slice_axes)) the initial velocities of the slices, row-major."""
-        vals = self.slice_values()
-        if not vals:
-            return np.zeros((1, 0))
-        mesh = np.meshgrid(*vals, indexing="ij")
-        return np.stack([m.ravel() for m in mesh], axis=-1)
+        from asmpc.online.slices import slice_grid_states
+        return slice_grid_states(self.slice_lower, self.slice_upper, self.slice_points)
 
 
 @dataclass(frozen=True)
