@@ -108,7 +108,15 @@ def make_run(campaign: Campaign, seed: int, index: int, margin: float, info: dic
     target), random obstacles keep start and target clear of it. Raises
     :class:`CampaignError` when 1000 draws find no such start. ``info``, if given, receives
     ``obstacles_requested`` / ``obstacles_placed`` (random ones that could not be placed are
-    left out)."""
+    left out), and for a kind with ``model_error`` e: ``model_error`` and ``model_error_seed``.
+
+    A kind's ``model_error`` sets the run's ``plant.model_error`` = e and draws
+    ``plant.model_error_seed`` (the last draw of the run); the plant turns them into factors
+    on its model's perturbable parameters (:func:`asmpc.models.perturb.draw_parameter_scale`:
+    each uniform in [1 - e, 1 + e], a draw that leaves the model invalid redrawn whole from
+    the next attempt, at most 100 times), times the mission's own ``plant.parameter_scale``.
+    The factors are a function of the run's scenario: ``--run-index`` replays them and reports
+    them as ``plant_parameter_scale``; :func:`run_parameter_scale` gives them for a model."""
     base = campaign.base
     ki = campaign.cycle[index % len(campaign.cycle)]
     kind = campaign.kinds[ki]
@@ -156,6 +164,16 @@ def make_run(campaign: Campaign, seed: int, index: int, margin: float, info: dic
         extra["waypoints"] = wps
     if kind.current is not None:
         extra["current"] = _current(rng, kind.current, getattr(base, "current", None))
+    if kind.model_error is not None:
+        # drawn last, so that a kind's other draws do not change with its model error: the
+        # plant draws each perturbable parameter's factor in [1 - e, 1 + e] from this seed
+        # (asmpc.sim.plant.plant_parameter_scale; the model is the plant's, not known here)
+        err_seed = int(rng.integers(2 ** 31))
+        extra["plant"] = dataclasses.replace(base.plant, model_error=float(kind.model_error),
+                                             model_error_seed=err_seed)
+        if info is not None:
+            info["model_error"] = float(kind.model_error)
+            info["model_error_seed"] = err_seed
     sc = dataclasses.replace(
         base, start=tuple(map(float, start)), target=tuple(map(float, T)),
         obstacles=tuple(Obstacle(float(x), float(y), float(r)) for x, y, r in obstacles), noise=noise,
@@ -165,6 +183,12 @@ def make_run(campaign: Campaign, seed: int, index: int, margin: float, info: dic
         info["obstacles_requested"] = requested
         info["obstacles_placed"] = len(obstacles) - len(fixed)
     return sc, kind.name
+
+
+def run_parameter_scale(sc, model) -> dict:
+    """{parameter: factor} the plant of ``model`` flies in the run scenario ``sc`` ({} = nominal)."""
+    from asmpc.sim.plant import plant_parameter_scale
+    return plant_parameter_scale(model, getattr(sc, "plant", None))
 
 
 def mission_problems(sc, margin: float, target_tolerance_m: float) -> list:
@@ -188,7 +212,8 @@ def campaign_problems(campaign: Campaign, grid, margin: float) -> list:
     """What no run of ``campaign`` could fly, found before flying: (key, reason) pairs for
     start ranges or start poses outside the value grid (target frame, axes x and y), the
     mission's start outside it or inside a fixed obstacle's margin (kinds without their own
-    start), and fixed obstacles over a kind's target."""
+    start), fixed obstacles over a kind's target, and a kind's ``model_error`` outside [0, 1)
+    (the reader refuses it in a file; this catches kinds built in Python)."""
     out = []
     lo, hi = grid.lower, grid.upper
     base = campaign.base
@@ -198,6 +223,10 @@ def campaign_problems(campaign: Campaign, grid, margin: float) -> list:
         return not (lo[0] <= x <= hi[0] and lo[1] <= y <= hi[1])
     for ki, kind in enumerate(campaign.kinds):
         key = f"campaign.kind[{ki}]"
+        e = getattr(kind, "model_error", None)
+        if e is not None and not (isinstance(e, (int, float)) and not isinstance(e, bool) and 0 <= e < 1):
+            out.append((f"{key}.model_error", f"model_error = {e!r}: expected a number e >= 0 and < 1 (factors "
+                        "uniform in [1 - e, 1 + e])"))
         if kind.transit is not None:
             continue           # transits draw their own waypoints; far ones are flown by carrot
         T = tuple(kind.target) if kind.target is not None else tuple(base.target)

@@ -77,6 +77,9 @@ class Kind:
     time_limit_s: float | None = None
     transit: TransitSpec | None = None      # random waypoint transits (replaces start/target)
     current: CurrentSpec | None = None      # random currents
+    #: e in [0, 1): the plant's model error, every perturbable model parameter scaled by a factor
+    #: uniform in [1 - e, 1 + e] per run (asmpc.models.perturb); None: the mission's [plant]
+    model_error: float | None = None
 
 
 @dataclass(frozen=True)
@@ -232,7 +235,15 @@ def _kind(r: _Reader, index: int, n: int) -> Kind:
         raise r.error("transit", r.data["transit"], "a transit kind draws its own start and waypoints: "
                       "no start, starts or target with it")
     current = _current_spec(r.table("current")) if "current" in r.data else None
-    kind = Kind(name, weight, target, ranges, starts, min_d, obstacles, fixed, noise, limit, transit, current)
+    error = r.get("model_error", None)
+    if error is not None:
+        if isinstance(error, bool) or not isinstance(error, (int, float)) or not math.isfinite(error) \
+                or not 0 <= error < 1:
+            raise r.error("model_error", error, "a number e >= 0 and < 1 (each perturbable model parameter of the "
+                          "plant scaled by a factor uniform in [1 - e, 1 + e])")
+        error = float(error)
+    kind = Kind(name, weight, target, ranges, starts, min_d, obstacles, fixed, noise, limit, transit, current,
+                error)
     r.check_unknown()
     return kind
 

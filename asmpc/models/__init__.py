@@ -4,7 +4,8 @@ A model is a frozen dataclass with ``f(x, u, d, xp)`` (state derivative, SI unit
 units of states and controls, control bounds, and its invariance (what the runtime may
 transform the stored cloud by). Vehicles: ``lauv`` and ``lauv_dune`` (LAUV, surge + yaw,
 thesis App. C and DUNE VSIM sets), ``remus100`` (surge, sway, yaw; Prestero 2001); see
-docs/vehicles.md. ``make_model(name, parameters)`` builds one from a config.
+docs/vehicles.md. ``make_model(name, parameters)`` builds one from a config;
+:mod:`asmpc.models.perturb` scales a model's perturbable parameters (the plant's model error).
 """
 
 from asmpc.models.base import Model, ParameterRange, QuadraticRunningCost, Symmetry
@@ -12,6 +13,8 @@ from asmpc.models.unicycle import Unicycle
 from asmpc.models.integrators import SingleIntegrator, DoubleIntegrator
 from asmpc.models.lauv import Lauv, LauvDune
 from asmpc.models.remus100 import Remus100
+from asmpc.models.perturb import (ParameterScaleError, draw_parameter_scale, perturbable_parameters,
+                                  scale_parameters)
 
 MODELS = {m.name: m for m in (Unicycle, SingleIntegrator, DoubleIntegrator, Lauv, LauvDune, Remus100)}
 
@@ -32,4 +35,5 @@ def make_model(name: str, parameters: dict) -> Model:
 
 
 __all__ = ["Model", "Symmetry", "ParameterRange", "QuadraticRunningCost", "Unicycle", "SingleIntegrator", "DoubleIntegrator",
-           "Lauv", "LauvDune", "Remus100", "MODELS", "make_model"]
+           "Lauv", "LauvDune", "Remus100", "MODELS", "make_model", "ParameterScaleError", "draw_parameter_scale",
+           "perturbable_parameters", "scale_parameters"]

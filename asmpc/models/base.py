@@ -84,6 +84,9 @@ class Model(Protocol):
     symmetry: ClassVar[Symmetry]
     #: names of the disturbance components of ``d`` (planar vehicles: current_x, current_y [m/s])
     disturbance_names: ClassVar[tuple[str, ...]]
+    #: parameter name -> why a model error may not scale it (actuator limits, lags, integers);
+    #: every other parameter is perturbable (asmpc.models.perturb)
+    unperturbed_parameters: ClassVar[dict[str, str]]
 
     def f(self, x, u, d=None, xp=np): ...
     def control_epsilon(self, levels_per_axis) -> float: ...

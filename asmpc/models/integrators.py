@@ -14,6 +14,7 @@ from typing import ClassVar
 import numpy as np
 
 from asmpc.models.base import ParameterRange, Symmetry, unit_gain_epsilon
+from asmpc.models.perturb import INTEGER_COUNT
 
 _MAX_RANGE = 1.0e5     # the largest extent a value grid may span per axis (m, m/s)
 
@@ -39,6 +40,8 @@ class SingleIntegrator:
         "dim": ParameterRange(1, 8, "", "number of axes", integer=True),
         "max_speed_mps": ParameterRange(0.0, 50.0, "m/s", "|velocity| bound per axis", low_open=True),
     }
+    #: model error: max_speed_mps (the capability, as for the unicycle) is perturbable, dim is not
+    unperturbed_parameters: ClassVar[dict[str, str]] = {"dim": "the number of axes, " + INTEGER_COUNT}
 
     def __post_init__(self):
         _check(self)
@@ -109,6 +112,8 @@ class DoubleIntegrator:
     parameter_ranges: ClassVar[dict[str, ParameterRange]] = {
         "max_accel_mps2": ParameterRange(0.0, 100.0, "m/s^2", "|acceleration| bound", low_open=True),
     }
+    #: model error: max_accel_mps2 (the capability) is perturbable
+    unperturbed_parameters: ClassVar[dict[str, str]] = {}
 
     def __post_init__(self):
         _check(self)

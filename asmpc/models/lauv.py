@@ -12,6 +12,13 @@ constant uniform current a path is the still-water path plus c·t (exactly).
 
 Both sets, the readings chosen where the sources are ambiguous and the figures they give
 (speeds, time constants, turning radius) are in docs/vehicles.md.
+
+Model error (``[plant] parameter_scale``, ``model_error``; asmpc.models.perturb): the dynamic
+coefficients are perturbable -- ``lauv``: alpha_u, beta_u, alpha_r, beta_r; ``lauv_dune``:
+the inertias, drags, body lift, fin force and position, and the engine's K1, K2 and max force.
+Not perturbable (``unperturbed_parameters``): the actuator limits (propeller/rpm bounds,
+rudder_max_rad: commanded limits the controller knows, set in the plant by ``[plant]``
+control_lower/upper) and ``yaw_fins`` (an integer count). A factor > 0 keeps every sign.
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ from typing import ClassVar
 import numpy as np
 
 from asmpc.models.base import ParameterRange, Symmetry, current_of, half_spacing
+from asmpc.models.perturb import ACTUATOR_LIMIT, INTEGER_COUNT
 from asmpc.models.unicycle import MAX_RANGE_M, Unicycle
 
 DEG = math.pi / 180.0
@@ -162,6 +170,9 @@ class Lauv(_SurgeYaw):
         "propeller_max": ParameterRange(0.0, 100.0, "V", "largest propeller command", low_open=True),
         "rudder_max_rad": ParameterRange(0.0, 45 * DEG, "rad", "|rudder| bound", low_open=True),
     }
+    #: not scaled by a model error (module docstring): the actuator limits
+    unperturbed_parameters: ClassVar[dict[str, str]] = {
+        "propeller_min": ACTUATOR_LIMIT, "propeller_max": ACTUATOR_LIMIT, "rudder_max_rad": ACTUATOR_LIMIT}
 
     def __post_init__(self):
         check_parameters(self)
@@ -286,6 +297,10 @@ class LauvDune(_SurgeYaw):
         "rpm_max": ParameterRange(0.0, 2500.0, "rpm", "largest propeller command (VSIM: 2500)", low_open=True),
         "rudder_max_rad": ParameterRange(0.0, 25.0001 * DEG, "rad", "|rudder| bound (VSIM: 0.4363 = 25°)", low_open=True),
     }
+    #: not scaled by a model error (module docstring): the actuator limits and the fin count
+    unperturbed_parameters: ClassVar[dict[str, str]] = {
+        "yaw_fins": "the number of fins acting in yaw, " + INTEGER_COUNT,
+        "rpm_min": ACTUATOR_LIMIT, "rpm_max": ACTUATOR_LIMIT, "rudder_max_rad": ACTUATOR_LIMIT}
 
     def __post_init__(self):
         check_parameters(self)

@@ -16,6 +16,15 @@ n_0 = 1500 rpm (his trial point, ~1.5 m/s): the thrust that balances his own dra
 docs/vehicles.md for why not Fossen's propeller, and for Y_v|v| (-1310 vs -131).
 A current d = (c_x, c_y) [m/s, world frame] enters only the kinematics (body velocities
 are relative to the water).
+
+Model error (``[plant] parameter_scale``, ``model_error``; asmpc.models.perturb): the mass,
+inertia, added masses, hydrodynamic coefficients, rudder coefficients and ``thrust_n`` are
+perturbable, each independently (so Prestero's identities X_vr = -Y_v̇, X_rr = -Y_ṙ no longer
+hold exactly in a perturbed plant). Not perturbable (``unperturbed_parameters``): the actuator
+limits (rpm_min, rpm_max, rudder_max_rad), the actuator lags (propeller_lag_s, rudder_lag_s:
+``[plant] lag_s`` sets the plant's) and ``thrust_rpm`` (the reference speed of thrust_n: scaling
+it is scaling thrust_n by 1/factor²). The perturbed sway-yaw mass matrix must stay positive
+definite (checked).
 """
 
 from __future__ import annotations
@@ -29,6 +38,7 @@ import numpy as np
 
 from asmpc.models.base import ParameterRange, Symmetry, half_spacing
 from asmpc.models.lauv import DEG, absmax, check_order, check_parameters, kinematics, pose_limits
+from asmpc.models.perturb import ACTUATOR_LAG, ACTUATOR_LIMIT
 from asmpc.models.unicycle import Unicycle
 
 _P = "Prestero 2001 (MIT/WHOI thesis), Table of coefficients"
@@ -109,6 +119,12 @@ class Remus100:
         "propeller_lag_s": ParameterRange(0.0, 100.0, "s", "propeller first-order lag T_n (0 = none)"),
         "rudder_lag_s": ParameterRange(0.0, 100.0, "s", "rudder first-order lag T_δ (0 = none)"),
     }
+    #: not scaled by a model error (module docstring): actuator limits and lags, the thrust's reference rpm
+    unperturbed_parameters: ClassVar[dict[str, str]] = {
+        "thrust_rpm": ("the reference propeller speed of thrust_n, not a coefficient (T = thrust_n (n/thrust_rpm)"
+                       "|n/thrust_rpm|): scale thrust_n instead"),
+        "rpm_min": ACTUATOR_LIMIT, "rpm_max": ACTUATOR_LIMIT, "rudder_max_rad": ACTUATOR_LIMIT,
+        "propeller_lag_s": ACTUATOR_LAG, "rudder_lag_s": ACTUATOR_LAG}
 
     def __post_init__(self):
         check_parameters(self)

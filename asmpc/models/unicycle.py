@@ -5,6 +5,12 @@ State (x [m], y [m], theta [rad]); controls (turn_rate u [rad/s], speed w [m/s])
 x' = w sin(theta), y' = w cos(theta) (heading measured from the y axis); we use the usual
 x' = w cos(theta), y' = w sin(theta) (heading from the x axis, counter-clockwise). The two
 differ by a fixed rotation of the plane and give the same problem.
+
+Model error (``[plant] parameter_scale``, ``model_error``; asmpc.models.perturb): all three
+parameters are perturbable. The unicycle has no dynamic coefficients: its speed and
+turn-rate envelope *is* the vehicle's capability (the kinematic reduction of an AUV takes
+them from its steady states), so a scaled plant is a vehicle that is slower or faster, or
+turns tighter or wider, than planned; the plant's actuator limits are the perturbed bounds.
 """
 
 from __future__ import annotations
@@ -44,6 +50,8 @@ class Unicycle:
         "max_speed_mps": ParameterRange(0.0, 50.0, "m/s", "the fastest forward speed", low_open=True),
         "max_turn_rate_radps": ParameterRange(0.0, 10.0, "rad/s", "|turn rate| bound", low_open=True),
     }
+    #: none: every parameter may be scaled by a model error (module docstring)
+    unperturbed_parameters: ClassVar[dict[str, str]] = {}
 
     def __post_init__(self):
         for k, r in self.parameter_ranges.items():

@@ -22,6 +22,15 @@ Counters, one per plant sample:
 - ``violation``: some actuator position (end of sample) is outside [lo − 1e-9, hi + 1e-9]
   — zero by construction; counted as a check.
 TOL = 1e-9 · max(1, hi − lo).
+
+Model error: the plant flies :func:`plant_model` -- the vehicle config's model with the
+scenario's ``[plant] parameter_scale`` (explicit factors) and ``model_error`` (factors drawn
+from ``model_error_seed``, multiplying the explicit ones) applied to its perturbable
+parameters (``asmpc.models.perturb``; each model class names the parameters it keeps, and
+why, in ``unperturbed_parameters``: actuator limits, lags, integer counts). The controller
+keeps its tables, compiled with the nominal model, and the mission's nominal speed is the
+nominal model's. The factors flown are ``Plant.parameter_scale`` and the run's JSON
+``plant_parameter_scale``.
 """
 
 from __future__ import annotations
@@ -30,14 +39,44 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from asmpc.models.perturb import draw_parameter_scale, scale_parameters
+
 VIOLATION_TOL = 1e-9
 
 
+def plant_parameter_scale(model, cfg=None) -> dict:
+    """{parameter: factor} the plant applies to ``model`` under a PlantConfig: the explicit
+    ``parameter_scale`` times, with ``model_error`` e > 0, factors drawn uniform in [1 - e, 1 + e]
+    from ``model_error_seed`` (asmpc.models.perturb.draw_parameter_scale). {} = the nominal
+    model. ValueError (a ParameterScaleError naming the ``plant.`` key) when the factors do not
+    fit the model."""
+    if cfg is None:
+        return {}
+    base = dict(getattr(cfg, "parameter_scale", ()) or ())
+    e = float(getattr(cfg, "model_error", 0.0) or 0.0)
+    if e > 0:
+        return draw_parameter_scale(model, e, int(getattr(cfg, "model_error_seed", 0)), base)
+    scale_parameters(model, base)          # checked: names, factors, the perturbed model
+    return base
+
+
+def plant_model(model, cfg=None):
+    """The model the plant flies: ``model`` with :func:`plant_parameter_scale` applied (``model``
+    itself when there is no scale)."""
+    return scale_parameters(model, plant_parameter_scale(model, cfg))
+
+
 def plant_limits(model, cfg=None) -> tuple[np.ndarray, np.ndarray]:
-    """The actuator limits of ``model`` under a :class:`asmpc.config.PlantConfig`: the model's
-    control bounds, or ``centre ± scale · half-range`` (``actuator_limits_scale``), or the
-    explicit ``control_lower``/``control_upper`` (which must lie within the model's bounds;
-    ValueError otherwise)."""
+    """The actuator limits of the plant of ``model`` under a :class:`asmpc.config.PlantConfig`:
+    the control bounds of the plant's model (:func:`plant_model`: the AUVs' limits are not
+    perturbable, the unicycle's envelope is), or ``centre ± scale · half-range``
+    (``actuator_limits_scale``), or the explicit ``control_lower``/``control_upper`` (which
+    must lie within those bounds; ValueError otherwise, also for a ``[plant]`` parameter scale
+    that does not fit the model)."""
+    return _limits(plant_model(model, cfg), cfg)
+
+
+def _limits(model, cfg=None) -> tuple[np.ndarray, np.ndarray]:
     lo, hi = (np.asarray(b, float).copy() for b in model.control_bounds())
     if cfg is None:
         return lo, hi
@@ -107,11 +146,19 @@ class Plant:
         self.actuators = None
         self.cost = 0.0
         self.n = len(model.state_names)
+        #: {parameter: factor} of the model error flown ({} = the model as given; see from_config)
+        self.parameter_scale: dict = {}
 
     @classmethod
     def from_config(cls, model, running_cost, cfg=None) -> "Plant":
-        lo, hi = plant_limits(model, cfg)
-        return cls(model, running_cost, lower=lo, upper=hi, lag_s=plant_lags(model, cfg))
+        """The plant of a scenario's ``[plant]``: the model error applied to ``model`` (the
+        nominal one, the tables' own), then the limits and lags (module docstring)."""
+        scale = plant_parameter_scale(model, cfg)
+        pm = scale_parameters(model, scale)
+        lo, hi = _limits(pm, cfg)
+        plant = cls(pm, running_cost, lower=lo, upper=hi, lag_s=plant_lags(pm, cfg))
+        plant.parameter_scale = dict(scale)
+        return plant
 
     def reset(self, x0, actuators=None) -> None:
         self.x = np.asarray(x0, float).copy()
