@@ -16,7 +16,8 @@ import click
 from asmpc._version import __version__
 from asmpc.artifacts_schema.io import ArtifactError
 from asmpc.campaign.generate import mission_problems
-from asmpc.config import ConfigError, load_scenario_config, load_vehicle_config
+from asmpc.config import (ConfigError, check_ras, controller_kwargs, load_scenario_config, load_vehicle_config,
+                          runtime_mode_dict)
 
 EXIT_BAD_INPUT = 2
 DEFAULT_MAX_WALL_S = 600.0
@@ -179,6 +180,9 @@ def _step_table(result, tables) -> str:
 @click.option("--table", "show_table", is_flag=True,
               help="Print the per-step table (chosen point and its V at every step, like thesis Table 5.2).")
 @click.option("--budget-us", type=float, default=None, help="Override the artifact's per-step time budget [µs].")
+@click.option("--mode", "mode", type=click.Choice(["as", "ras"]), default=None,
+              help="Runtime mode, overriding CONFIG's runtime.mode: 'as' (AS-MPC) or 'ras' (RAS-MPC: choose among "
+                   "points with cloud margin >= runtime.ras.gamma_m, close the loop runtime.ras.n_gamma times per Δ).")
 @click.option("--trusted-key", "trusted_keys", multiple=True, type=click.Path(dir_okay=False),
               help="Ed25519 public key (PEM or 32 raw bytes); repeatable. When given, the tables must be signed "
                    "by one of these keys (unsigned or otherwise signed tables exit 2; needs the 'sign' extra).")
@@ -200,7 +204,7 @@ def _step_table(result, tables) -> str:
               help="Replay run I of the campaign alone, as one mission (--plot, --log and --table work).")
 @click.option("--quiet", is_flag=True, help="No campaign progress on stderr.")
 @click.version_option(__version__, prog_name="asmpc-run")
-def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table, budget_us, trusted_keys,
+def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table, budget_us, mode, trusted_keys,
              allow_config_mismatch, max_wall_s, monte_carlo, seed, workers, executor, run_index, quiet):
     """Fly a mission in closed loop: the true plant of CONFIG, controlled by the AS-MPC runtime
     on compiled tables. Exit code 0 if the target was reached without a collision (a campaign: every run),
@@ -215,6 +219,11 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
                                   n_controls=len(cfg.model.control_names))
     except ConfigError as e:
         _fail(str(e))
+    try:
+        check_ras(cfg, mode)                  # [runtime.ras] against the horizon, for --mode ras too
+    except ConfigError as e:
+        _fail(str(e) + (" (asmpc-run --mode ras)" if mode == "ras" and cfg.runtime.mode != "ras" else ""))
+    mode_kw = controller_kwargs(cfg.runtime, mode)     # {} in "as": the controller is built as before RAS
     _check_plant(sc, cfg.model, scenario)
     if budget_us is not None and not (budget_us > 0 and budget_us < float("inf")):
         _fail(f"--budget-us {budget_us}: expected a positive, finite number of microseconds")
@@ -254,8 +263,10 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
             _fail(msg + ", or pass --allow-config-mismatch")
         click.echo(f"warning: {msg} (flying anyway: --allow-config-mismatch)", err=True)
     try:
-        ctl = Controller(tables, budget_us=budget_us)
+        ctl = Controller(tables, budget_us=budget_us, **mode_kw)
     except (ValueError, MemoryError) as e:       # loaded, but its contents cannot be flown
+        if mode_kw and isinstance(e, ValueError):
+            _fail(_ras_refusal(e, cfg, config, mode, tables_path))
         _fail(f"{tables_path}: refused (controller): {e}")
     campaign_mode = monte_carlo is not None or run_index is not None or _has_campaign(scenario)
     if not campaign_mode:
@@ -266,7 +277,7 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
     if campaign_mode:
         sc = _campaign_or_replay(cfg, ctl, tables, config, scenario, tables_path, as_json, plot, log_path,
                                  show_table, budget_us, max_wall_s, monte_carlo, seed, workers, executor,
-                                 run_index, quiet)
+                                 run_index, quiet, mode)
     tt = tables.target or {}
     if tt.get("kind") == "pose":
         from asmpc.sim.engine import resolve_waypoints
@@ -340,6 +351,9 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
     out = res.to_json_dict()
     out["tables"] = {"path": str(tables_path), "sha256": tables.sha256, "config_matches": config_matches}
     out["scenario"] = sc.name
+    rm = runtime_mode_dict(cfg.runtime, mode)
+    out.setdefault("mode", getattr(ctl, "mode", rm["mode"]))   # the result's own, once it reports one
+    out["ras"] = rm["ras"]
     if log_path:
         Path(log_path).parent.mkdir(parents=True, exist_ok=True)
         cols = list(res.log)
@@ -376,10 +390,41 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
                    f"{res.clamped_samples}), limit violations {res.limit_violations}; cross-track m p50 "
                    f"{_fmt(xt['p50'], '.3f')}, p95 {_fmt(xt['p95'], '.3f')}, max {_fmt(xt['max'], '.3f')}; "
                    f"leg time ratio p50 {_fmt(out['leg_time_ratio_p50'], '.3f')}")
+        if out["mode"] == "ras":
+            click.echo(f"  mode ras: {_ras_text(rm['ras'])}" + (f"; γ used m {_gamma_text(out.get('gamma_m'))}"
+                                                                  if out.get("gamma_m") else ""))
         click.echo(f"  tables {tables_path} ({tables.sha256[:12]}…)")
     if out["stop_reason"]:
         click.echo(f"stopped: {out['stop_reason']} (--max-wall-s)", err=True)
     sys.exit(0 if res.reached and not res.collisions else 1)     # as a campaign counts a run
+
+
+def _ras_text(ras) -> str:
+    g = ras["gamma_m"]
+    return (f"gamma_m {g if isinstance(g, str) else format(g, 'g') + ' m'}, n_gamma {ras['n_gamma']}, "
+            f"observe_current {'on' if ras['observe_current'] else 'off'}")
+
+
+def _gamma_text(g) -> str:
+    f = lambda v: "-" if v is None else format(v, ".3f")    # noqa: E731
+    return f"p50 {f(g.get('p50'))}, p95 {f(g.get('p95'))}, max {f(g.get('max'))}"
+
+
+def _ras_refusal(e, cfg, config, mode, tables_path) -> str:
+    """The controller refused the RAS settings: name the config key (and where the mode came from)."""
+    rt, msg = cfg.runtime, str(e)
+    low = msg.lower()
+    if "observe_current" in low:
+        key, val = "runtime.ras.observe_current", "true" if rt.observe_current else "false"
+    elif "cloud margins" in low or "largest margin" in low or ("gamma" in low and "n_gamma" not in low):
+        g = rt.gamma_m
+        key, val = "runtime.ras.gamma_m", (repr(g) if isinstance(g, str) else f"{g:g} m")
+    elif "n_gamma" in low or "replan" in low:
+        key, val = "runtime.ras.n_gamma", f"{rt.n_gamma} (a decision every Δ / {rt.n_gamma})"
+    else:
+        key, val = "runtime.mode", "'ras'"
+    how = " (asmpc-run --mode ras)" if mode == "ras" and rt.mode != "ras" else ""
+    return f"{config}: {key} = {val}{how}: refused by the controller for {tables_path}: {msg}"
 
 
 def _check_plant(sc, model, scenario):
@@ -401,7 +446,7 @@ def _has_campaign(scenario) -> bool:
 
 
 def _campaign_or_replay(cfg, ctl, tables, config, scenario, tables_path, as_json, plot, log_path, show_table,
-                        budget_us, max_wall_s, monte_carlo, seed, workers, executor, run_index, quiet):
+                        budget_us, max_wall_s, monte_carlo, seed, workers, executor, run_index, quiet, mode=None):
     """Campaign mode of asmpc-run: fly the runs and exit, or return run ``run_index`` as the
     mission to fly alone (replay)."""
     from asmpc.campaign import load_campaign, make_run, mission_problems, run_campaign, summarize
@@ -454,6 +499,7 @@ def _campaign_or_replay(cfg, ctl, tables, config, scenario, tables_path, as_json
         if probs:
             _fail(f"{scenario}: [mission] (used by campaign kind {kinds_with_base_start[0]!r}): {probs[0]}")
     kw = {} if budget_us is None else {"budget_us": budget_us}
+    kw.update(controller_kwargs(cfg.runtime, mode))     # every worker's Controller flies the same mode
     t0 = __import__("time").monotonic()
     from asmpc.campaign.runner import RunError
     try:
@@ -468,7 +514,7 @@ def _campaign_or_replay(cfg, ctl, tables, config, scenario, tables_path, as_json
         sys.exit(130)
     stats = summarize(records, ctl.budget_us, seed)
     stats = {"campaign": camp.name, "scenario": str(scenario), "tables": {"path": str(tables_path), "sha256": tables.sha256},
-             "wall_s": __import__("time").monotonic() - t0, **stats}
+             "wall_s": __import__("time").monotonic() - t0, **runtime_mode_dict(cfg.runtime, mode), **stats}
     if as_json:
         click.echo(to_json(stats))
     else:
@@ -494,6 +540,16 @@ def _campaign_text(s) -> str:
     us = s["step_us"]
     lines.append(f"step µs p50 {f(us['p50'], '.0f')}, p99 {f(us['p99'], '.0f')}, p99.9 {f(us['p999'], '.0f')} "
                  f"(budget {s['budget_us']:g}, overruns {s['overruns']}); statuses {s['statuses']}")
+    fe, rc = s.get("final_position_error_m"), s.get("realized_cost")
+    if fe is not None:
+        lines.append(f"final position error m p50 {f(fe['p50'])}, p95 {f(fe['p95'])}, max {f(fe['max'])} (all runs)")
+    if rc is not None:
+        lines.append(f"realized cost p50 {f(rc['p50'])}, max {f(rc['max'])} (reached runs)")
+    if s.get("mode") == "ras":
+        lines.append(f"mode ras: {_ras_text(s['ras'])}; γ used m " +
+                     (_gamma_text(s["gamma_m"]) if s.get("gamma_m") else "not reported"))
+    elif s.get("gamma_m"):
+        lines.append(f"γ used m {_gamma_text(s['gamma_m'])}")
     if s["failed"]:
         shown = ", ".join(map(str, s["failed"][:20])) + (" …" if len(s["failed"]) > 20 else "")
         lines.append(f"failed runs (replay one with --run-index I): {shown}")

@@ -305,6 +305,9 @@ class CloudConfig:
     selection: str = "interpolate"        # how the runtime picks a cloud: "interpolate" | "nearest"
     merge: str = "union"                  # ε-net over slices: "union" (of every slice's net) | "middle"
     margins: bool = False                 # store each point's distance to the cloud's boundary (/clouds/<name>/margin)
+    #: RAS-MPC: also store the clouds at the intermediate times jΔ/N (j = 1..N-1), N = this
+    #: (1: none); each as /clouds/main_t<j>of<N> with its margins (asmpc/offline/intermediate.py)
+    intermediate: int = 1
 
     @property
     def n_slices(self) -> int:
@@ -328,6 +331,17 @@ class RuntimeConfig:
     fallback_control: tuple[float, ...]
     obstacle_margin_m: float = 0.5      # clearance kept from obstacles known on line [m]
     replan_s: float | None = None       # decide every replan_s <= Δ [s]; None: every Δ (the thesis's scheme)
+    #: "as" (AS-MPC, the default) or "ras" (RAS-MPC, issue 10: choose among points with cloud margin
+    #: >= gamma_m, close the loop n_gamma times per Δ); asmpc-run --mode overrides it
+    mode: str = "as"
+    #: [runtime.ras], read in either mode but used only in "ras": γ [m] (>= 0) or "auto" (estimated on
+    #: line), the loop closures per Δ, and the on-line current observer from prediction errors
+    gamma_m: float | str = 0.0
+    n_gamma: int = 3
+    observe_current: bool = True
+    #: inside Δ: "feasibility" (SPEC §7: corrections towards z*, no V) or "redecide" (a full step
+    #: every Δ / n_gamma); see docs/design.md "RAS-MPC" for the measurements behind the default
+    corrections: str = "redecide"
 
 
 @dataclass(frozen=True)
@@ -446,7 +460,13 @@ class VehicleConfig:
                           "points": [int(x) for x in cl.slice_points], "selection": cl.selection,
                           "merge": cl.merge},
                       # only when on, so the canonical hash of every config without it is unchanged
-                      **({"margins": True} if cl.margins else {})},
+                      **({"margins": True} if cl.margins else {}),
+                      **({"intermediate": int(cl.intermediate)} if cl.intermediate > 1 else {})},
+            # runtime.mode and [runtime.ras] are left out on purpose: they choose how the runtime flies
+            # the tables, not what the tables are (nothing of them is compiled or stored), and this dict
+            # is what asmpc-run compares with the tables' config_canonical_sha256 (and keys the run
+            # cache): in it they would make every artifact built before them, or built in the other
+            # mode, mismatch its config. They are in :meth:`runtime_mode` instead.
             "runtime": {"budget_us": float(self.runtime.budget_us), "chunk_size": int(self.runtime.chunk_size),
                         "fallback_control": f(self.runtime.fallback_control),
                         "obstacle_margin_m": float(self.runtime.obstacle_margin_m),
@@ -455,6 +475,12 @@ class VehicleConfig:
                 "target": {k: (x if isinstance(x, str) else float(x)) for k, x in asdict(self.backward.target).items()},
                 "horizon_s": float(self.backward.horizon_s)},
         }
+
+    def runtime_mode(self, mode: str | None = None) -> dict:
+        """The runtime mode and its RAS settings as plain JSON data (not part of :meth:`canonical`):
+        ``{"mode": "as", "ras": None}`` or ``{"mode": "ras", "ras": {"gamma_m", "n_gamma",
+        "observe_current"}}``; ``mode`` overrides runtime.mode (asmpc-run --mode)."""
+        return runtime_mode_dict(self.runtime, mode)
 
     @property
     def canonical_json(self) -> str:
@@ -512,6 +538,84 @@ def _replan(rt: "_Reader", horizon) -> float | None:
         raise rt.error("replan_s", v, f"a multiple of the cloud's path sample time {sample:.6g} s "
                        f"(horizon.delta_s / segments / RK4 steps per segment), at most Δ = {horizon.delta_s} s")
     return v
+
+
+RAS_CORRECTIONS = ("redecide", "feasibility")
+RUNTIME_MODES = ("as", "ras")
+MAX_N_GAMMA = 64                    # runtime.ras.n_gamma
+
+
+def _mode(rt: RuntimeConfig, mode_override: str | None) -> str:
+    mode = rt.mode if mode_override is None else mode_override
+    if mode not in RUNTIME_MODES:
+        raise ValueError(f"mode must be one of {', '.join(map(repr, RUNTIME_MODES))}, got {mode!r}")
+    return mode
+
+
+def controller_kwargs(runtime_cfg: RuntimeConfig, mode_override: str | None = None) -> dict:
+    """The keyword arguments of ``asmpc.online.Controller`` for the runtime mode: ``{}`` in "as"
+    (the controller is built exactly as without a mode), ``{"mode": "ras", "gamma_m", "n_gamma",
+    "observe_current"}`` in "ras". ``mode_override`` ("as" | "ras") replaces runtime.mode
+    (asmpc-run --mode). Every value is hashable (float or "auto", int, bool)."""
+    if _mode(runtime_cfg, mode_override) == "as":
+        return {}
+    g = runtime_cfg.gamma_m
+    return {"mode": "ras", "gamma_m": g if isinstance(g, str) else float(g), "n_gamma": int(runtime_cfg.n_gamma),
+            "observe_current": bool(runtime_cfg.observe_current), "corrections": str(runtime_cfg.corrections)}
+
+
+def runtime_mode_dict(runtime_cfg: RuntimeConfig, mode_override: str | None = None) -> dict:
+    """``{"mode", "ras"}`` for JSON output: ``ras`` is None in "as", else the RAS settings flown."""
+    kw = controller_kwargs(runtime_cfg, mode_override)
+    if not kw:
+        return {"mode": "as", "ras": None}
+    return {"mode": "ras", "ras": {k: kw[k] for k in ("gamma_m", "n_gamma", "observe_current", "corrections")}}
+
+
+def _ras_replan_problem(horizon: HorizonConfig, n_gamma: int) -> str | None:
+    """In "ras" each decision is flown for Δ / n_gamma: a whole number of the cloud's path samples."""
+    sample = horizon.segment_s / horizon.substeps_per_segment
+    k = horizon.delta_s / n_gamma / sample
+    if abs(k - round(k)) > 1e-6 or round(k) < 1:
+        steps = horizon.substeps_per_segment * horizon.segments
+        ok = [d for d in range(1, min(steps, MAX_N_GAMMA) + 1) if steps % d == 0]
+        return (f"a divisor of the {steps} path samples per Δ (Δ / n_gamma = {horizon.delta_s / n_gamma:.6g} s "
+                f"is not a multiple of the cloud's path sample time {sample:.6g} s): one of {ok}")
+    return None
+
+
+def check_ras(cfg: "VehicleConfig", mode_override: str | None = None) -> None:
+    """The cross-field checks of [runtime.ras], for the mode flown (ConfigError naming the key):
+    Δ / n_gamma a whole number of path samples, and observe_current on with gamma_m = "auto".
+    The reader runs them when runtime.mode = "ras"; asmpc-run again for --mode ras."""
+    if _mode(cfg.runtime, mode_override) != "ras":
+        return
+    why = _ras_replan_problem(cfg.horizon, cfg.runtime.n_gamma)
+    if why:
+        raise ConfigError(cfg.source, "runtime.ras.n_gamma", cfg.runtime.n_gamma, why)
+    if cfg.runtime.gamma_m == "auto" and not cfg.runtime.observe_current:
+        raise ConfigError(cfg.source, "runtime.ras.observe_current", False,
+                          "true with runtime.ras.gamma_m = 'auto' (γ is estimated by the on-line current observer)")
+
+
+def _ras(rt: "_Reader") -> dict:
+    """runtime.mode and [runtime.ras] (read, and their values checked, in either mode)."""
+    mode = rt.string("mode", "as", choices=RUNTIME_MODES)
+    ras = rt.table("ras", required=False)
+    g = ras.get("gamma_m", 0.0)
+    if isinstance(g, str):
+        if g != "auto":
+            raise ras.error("gamma_m", g, "a number >= 0 m or the string 'auto' (γ estimated on line)")
+    elif not _num_ok(g) or g < 0 or g > MAX_WORLD_M:
+        raise ras.error("gamma_m", g, f"a number >= 0 and <= {_fmt(MAX_WORLD_M)} m, or the string 'auto' "
+                        "(γ estimated on line)")
+    else:
+        g = float(g)
+    n_gamma = int(ras.number("n_gamma", 3, integer=True, low=1, high=MAX_N_GAMMA))
+    observe = ras.boolean("observe_current", True)
+    corrections = ras.string("corrections", "redecide", choices=RAS_CORRECTIONS)
+    ras.check_unknown()
+    return {"mode": mode, "gamma_m": g, "n_gamma": n_gamma, "observe_current": observe, "corrections": corrections}
 
 
 def _multiple(a: float, b: float) -> bool:
@@ -925,7 +1029,17 @@ def load_vehicle_config(path, text: str | None = None) -> VehicleConfig:
     slices = _slices(cl, model, velocity_axes)
     cloud = CloudConfig(tuple(map(float, res)), tuple(ref),
                         float(cl.number("heading_scale_m", 1.0, low=0, high=MAX_WORLD_M)), **slices,
-                        margins=cl.boolean("margins", False))
+                        margins=cl.boolean("margins", False),
+                        intermediate=int(cl.number("intermediate", 1, integer=True, low=1, high=64)))
+    if cloud.intermediate > 1:
+        samples = horizon.segments * horizon.substeps_per_segment
+        if samples % cloud.intermediate:
+            raise cl.error("intermediate", cloud.intermediate,
+                           f"a divisor of the cloud's {samples} path samples per Δ (horizon.segments x "
+                           f"substeps per segment), so every intermediate time jΔ/N is a path sample")
+        if not cloud.margins:
+            raise cl.error("intermediate", cloud.intermediate, "cloud.margins = true as well (RAS-MPC's "
+                           "corrections use the intermediate clouds' margins)")
     cl.check_unknown()
 
     backward = None
@@ -947,11 +1061,12 @@ def load_vehicle_config(path, text: str | None = None) -> VehicleConfig:
                             int(rt.number("chunk_size", 256, integer=True, low=1, high=10_000_000)),
                             tuple(map(float, fb)),
                             float(rt.number("obstacle_margin_m", 0.5, low=0, high=MAX_WORLD_M, unit="m")),
-                            _replan(rt, horizon))
+                            _replan(rt, horizon), **_ras(rt))
     rt.check_unknown()
     r.check_unknown()
     cfg = VehicleConfig(source, text, model, levels, horizon, cost, target, value, cloud, runtime,
                         terminal, backward)
+    check_ras(cfg)
     w = check_work(cfg)
     if max_it < w.min_sweeps:
         raise v.error("max_iterations", max_it,
@@ -1012,13 +1127,25 @@ class CurrentConfig:
 
 @dataclass(frozen=True)
 class PlantConfig:
-    """The ``[plant]`` table: actuator limits and first-order lag of the simulated vehicle."""
+    """The ``[plant]`` table: actuator limits and first-order lag of the simulated vehicle, and
+    its model error (the plant's model parameters scaled from the planning model's: asmpc.sim.plant)."""
     lag: bool = True                                   # apply the model's actuator_lag_s()
     lag_s: tuple[float | None, ...] | None = None      # per control, overrides the model (0 = none)
     actuator_limits_scale: float = 1.0                 # limits = centre ± scale · half-range of the bounds
     control_lower: tuple[float, ...] | None = None     # explicit limits (within the model's bounds)
     control_upper: tuple[float, ...] | None = None
     actuator_start: tuple[float, ...] | None = None    # initial actuator positions; None = the first command
+    #: ((parameter, factor), ...): the plant's model parameters multiplied by these (perturbable ones only)
+    parameter_scale: tuple[tuple[str, float], ...] = ()
+    #: e in [0, 1): every perturbable parameter also scaled by a factor uniform in [1 - e, 1 + e],
+    #: drawn from model_error_seed (asmpc.models.perturb.draw_parameter_scale)
+    model_error: float = 0.0
+    model_error_seed: int = 0
+
+    @property
+    def scale(self) -> dict:
+        """``parameter_scale`` as a dict {parameter: factor}."""
+        return dict(self.parameter_scale)
 
 
 @dataclass(frozen=True)
@@ -1111,7 +1238,7 @@ def _current(r: "_Reader") -> CurrentConfig:
                          **{k: (float(v) if isinstance(v, (int, float)) and k != "seed" else v) for k, v in kw.items()})
 
 
-def _plant(r: "_Reader", n_controls: int | None) -> PlantConfig:
+def _plant(r: "_Reader", n_controls: int | None, model=None) -> PlantConfig:
     p = r.table("plant")
     lag = p.boolean("lag", True)
     lag_s = p.get("lag_s", None)
@@ -1142,17 +1269,50 @@ def _plant(r: "_Reader", n_controls: int | None) -> PlantConfig:
     start = p.get("actuator_start", None)
     if start is not None:
         start = tuple(map(float, p.vector("actuator_start", n_controls, low=-1e9, high=1e9)))
+    factors = ()
+    if p.get("parameter_scale", None) is not None:
+        if not isinstance(p.data["parameter_scale"], dict):
+            raise p.error("parameter_scale", p.data["parameter_scale"],
+                          "a table { name = factor, ... }: factors on the model's parameters for the plant")
+        ps = p.table("parameter_scale")
+        factors = tuple((k, float(ps.number(k, low=0, low_open=True))) for k in sorted(ps.data))
+    error = p.get("model_error", 0.0)
+    if not _num_ok(error) or not 0 <= error < 1:
+        raise p.error("model_error", error, "a number >= 0 and < 1 (every perturbable parameter scaled by a "
+                      "factor uniform in [1 - e, 1 + e])")
+    err_seed = p.get("model_error_seed", None)
+    if err_seed is not None and not error > 0:
+        raise p.error("model_error_seed", err_seed, "no model_error_seed without plant.model_error > 0 (it seeds "
+                      "that draw)")
+    err_seed = int(p.number("model_error_seed", 0, integer=True, low=0, high=2**63 - 1))
     p.check_unknown()
-    return PlantConfig(lag=lag, lag_s=lag_s, actuator_limits_scale=float(scale), control_lower=lo,
-                       control_upper=hi, actuator_start=start)
+    cfg = PlantConfig(lag=lag, lag_s=lag_s, actuator_limits_scale=float(scale), control_lower=lo,
+                      control_upper=hi, actuator_start=start, parameter_scale=factors,
+                      model_error=float(error), model_error_seed=err_seed)
+    if model is not None:
+        _check_plant_model(p, cfg, model)
+    return cfg
+
+
+def _check_plant_model(p: "_Reader", cfg: PlantConfig, model) -> None:
+    """``[plant]``'s model error against the vehicle's model (ConfigError naming the key)."""
+    from asmpc.sim.plant import plant_parameter_scale
+    from asmpc.models.perturb import ParameterScaleError
+    try:
+        plant_parameter_scale(model, cfg)
+    except ParameterScaleError as e:
+        raise ConfigError(p.source, e.key, e.value, e.expected) from None
 
 
 def load_scenario_config(path, n_states: int = 3, text: str | None = None, *,
-                         segment_s: float | None = None, n_controls: int | None = None) -> ScenarioConfig:
+                         segment_s: float | None = None, n_controls: int | None = None,
+                         model=None) -> ScenarioConfig:
     """Read and validate a scenario (mission) config; raises :class:`ConfigError`.
 
     ``segment_s`` (the vehicle config's Δ / segments), when given, bounds ``mission.sim_dt_s``.
     ``n_controls``, when given, is the length of the per-control lists of ``[plant]``.
+    ``model``, when given (the vehicle config's model), checks ``[plant] parameter_scale`` and
+    ``model_error`` against it (perturbable parameters, a perturbed model that passes its checks).
     A top-level ``[campaign]`` table is accepted here and parsed by :mod:`asmpc.campaign`.
     Keys: docs/config.md, "Mission".
     """
@@ -1220,7 +1380,7 @@ def load_scenario_config(path, n_states: int = 3, text: str | None = None, *,
                             int(nz.number("seed", 0, integer=True, low=0, high=2**63 - 1)))
         nz.check_unknown()
     current = _current(r) if "current" in data else None
-    plant = _plant(r, n_controls) if "plant" in data else PlantConfig()
+    plant = _plant(r, n_controls, model) if "plant" in data else PlantConfig()
     r.check_unknown()
     return ScenarioConfig(source, tuple(map(float, start)), tuple(map(float, target)), float(tol_p),
                           float(tol_h), float(limit), float(dt), tuple(obstacles), noise, name,

@@ -118,6 +118,49 @@ def bench_auv(tables_path, repeats):
             "table_mb": os.path.getsize(tables_path) / 1e6, "build_s": float(b.get("seconds", float("nan")))}
 
 
+def bench_ras(tables_path, repeats):
+    """RAS-MPC (issue 10): the step in mode "ras" (drift observer on, γ "auto" when the tables
+    hold margins) and the corrections inside Δ (through the intermediate clouds when the
+    tables hold them, else the Δ cloud's path samples), on random states like the AS rows;
+    every step is preceded by a correction pair, as in the closed loop."""
+    from asmpc.online import Controller, load_tables
+    tb = load_tables(tables_path)
+    has_margin = getattr(tb.clouds[tb.cloud_name], "margin", None) is not None
+    ctl = Controller(tb, mode="ras", n_gamma=3, gamma_m="auto" if has_margin else 0.0)
+    pose_axes, vel_axes = tb.symmetry["pose_axes"], tb.symmetry["velocity_axes"]
+    c = tb.clouds[tb.cloud_name]
+    rng = np.random.default_rng(2)
+    n = len(tb.state_names)
+    R = 0.8 * ctl.position_range_m if vel_axes else 5.0
+    states = np.zeros((repeats, n))
+    states[:, pose_axes[0]] = rng.uniform(-R, R, repeats)
+    states[:, pose_axes[1]] = rng.uniform(-R, R, repeats)
+    states[:, pose_axes[2]] = rng.uniform(-np.pi, np.pi, repeats)
+    for j, a in enumerate(vel_axes):
+        states[:, a] = rng.uniform(c.slice_lower[j], c.slice_upper[j], repeats)
+    sts = [tuple(float(x) for x in s) for s in states]
+    target = (0.0, 0.0, 0.0) if vel_axes else (6.0, 4.0, np.pi)
+    D = tb.delta_s
+    steps, corr = [], []
+    for k, s in enumerate(sts):
+        t0 = time.perf_counter()
+        d = ctl.step(s, target)
+        t1 = time.perf_counter()
+        plan = ctl.last_plan
+        if k >= 200:
+            steps.append(t1 - t0)
+        if plan is None:
+            continue
+        for left in (2 * D / 3, D / 3):
+            s2 = tuple(float(x) for x in d.predicted_state)
+            t0 = time.perf_counter()
+            d = ctl.correct(s2, plan, left)
+            if k >= 200:
+                corr.append(time.perf_counter() - t0)
+    return {"step": np.asarray(steps), "correct": np.asarray(corr), "model": tb.model_name,
+            "gamma": "auto" if has_margin else 0.0, "intermediate": ctl._inter is not None}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--tables", required=True, help="default tables (build/unicycle.h5)")
@@ -142,6 +185,11 @@ def main(argv=None):
         r = bench_auv(path, a.repeats)
         auv.append(r)
         rows.append((f"AUV {r['model']} step ({r['slices']}x{r['points']}, current)", r["step"]))
+    ras = [bench_ras(a.tables, a.repeats)] + [bench_ras(p, a.repeats) for p in a.auv]
+    for r in ras:
+        how = "A_f ∩ A_b" if r["intermediate"] else "path samples"
+        rows.append((f"RAS-MPC {r['model']} step (γ {r['gamma']}, observer)", r["step"]))
+        rows.append((f"RAS-MPC {r['model']} correction ({how})", r["correct"]))
     for N in (5, 20):
         t, _ = run_osqp(N)
         rows.append((f"OSQP condensed linear MPC, Np={N}", t))

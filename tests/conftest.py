@@ -27,7 +27,9 @@ def default_config_text() -> str:
 @pytest.fixture(scope="session")
 def small_config_text(default_config_text) -> str:
     """The unicycle on a coarse grid and a small control set: builds in a few seconds."""
-    return edit_toml(default_config_text, levels="[3, 2]", segments="2", points="[31, 31, 16]",
+    # without the default's RAS extras (margins, intermediate clouds): tests add them where needed
+    text = re.sub(r"^(margins|intermediate) = .*\n", "", default_config_text, flags=re.M)
+    return edit_toml(text, levels="[3, 2]", segments="2", points="[31, 31, 16]",
                      reference_levels="[5, 3]", max_iterations="300", tolerance="1e-5")
 
 

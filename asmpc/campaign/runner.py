@@ -58,6 +58,7 @@ def fly_run(config_path, tables_path, campaign_path, seed: int, index: int, cont
     res = run_mission(ctl, cfg.model, cfg.cost, sc, max_wall_s=max_wall_s)
     one_leg = len(getattr(sc, "waypoints", ()) or ()) <= 1
     out = result_dict(index, kind, sc, res, dubins_time_s(cfg.model, sc.start, sc.target) if one_leg else None)
+    out.setdefault("mode", getattr(ctl, "mode", "as"))
     out.update(info)
     return out
 
@@ -103,7 +104,26 @@ def result_dict(index, kind, sc, res, dubins_s) -> dict:
         "saturated_samples": int(getattr(res, "saturated_samples", 0)),
         "samples": int(getattr(res, "samples", 0)),
         "limit_violations": int(getattr(res, "limit_violations", 0)),
+        "plant_parameter_scale": getattr(res, "plant_parameter_scale", None) or None,   # model-error runs
+        "corrections": int(getattr(res, "corrections", 0)),
+        **_gamma_fields(res),
     }
+
+
+def _gamma_fields(res) -> dict:
+    """RAS-MPC's γ as the run reports it: ``gamma_m`` (its {p50, p95, max}, from
+    ``MissionResult.to_json_dict()``; None in AS), ``gamma_m_values`` (γ [m] of each RAS
+    decision, ``MissionResult.gamma_m``; None when there is none), and the run's ``mode``."""
+    js = res.to_json_dict() if hasattr(res, "to_json_dict") else {}
+    raw = getattr(res, "gamma_m", None)
+    vals = []
+    if raw is not None and not isinstance(raw, (dict, str)) and np.ndim(raw) == 1:
+        vals = [float(v) for v in np.asarray(raw, float) if math.isfinite(v)]
+    g = js.get("gamma_m")
+    out = {"gamma_m": dict(g) if isinstance(g, dict) else None, "gamma_m_values": vals or None}
+    if "mode" in js:
+        out["mode"] = str(js["mode"])
+    return out
 
 
 def _p95(a):
@@ -213,6 +233,24 @@ def _pct(values, qs):
     return d
 
 
+def _gamma_summary(rs) -> dict | None:
+    """{p50, p95, max, n, over} of the γ used per decision, or None when no run reports one. Pooled
+    over every decision where the runs carry per-decision values (over = "decisions"); otherwise
+    from the runs' own summaries (over = "runs": p50 = median of their p50, p95 = the 95th
+    percentile of their p95, max = the largest max)."""
+    vals = [v for r in rs for v in (r.get("gamma_m_values") or ())]
+    if vals:
+        d = _pct(vals, (50, 95))
+        return {"p50": d["p50"], "p95": d["p95"], "max": d["max"], "n": d["n"], "over": "decisions"}
+    per = [r["gamma_m"] for r in rs if isinstance(r.get("gamma_m"), dict)]
+    if not per:
+        return None
+    p50, p95, mx = (_pct([g.get(k) for g in per], (q,)) for k, q in (("p50", 50), ("p95", 95), ("max", 100)))
+    if not p50["n"] and not mx["n"]:
+        return None
+    return {"p50": p50["p50"], "p95": p95["p95"], "max": mx["max"], "n": len(per), "over": "runs"}
+
+
 def summarize(records: list, budget_us: float | None = None, seed: int | None = None) -> dict:
     """Campaign statistics (the JSON of ``asmpc-run --monte-carlo``): success rate,
     collisions, clearance, time and cost ratios, step times, statuses, failed run indices,
@@ -249,6 +287,9 @@ def summarize(records: list, budget_us: float | None = None, seed: int | None = 
             "cross_track_p95_m": _pct([r.get("cross_track_p95_m") for r in rs], (50, 95)),
             "saturated_samples": sum(r.get("saturated_samples", 0) for r in rs),
             "limit_violations": sum(r.get("limit_violations", 0) for r in rs),
+            "final_position_error_m": _pct([r.get("final_position_error_m") for r in rs], (50, 95)),
+            "realized_cost": _pct([r.get("realized_cost") for r in rs if r["reached"]], (50,)),
+            "gamma_m": _gamma_summary(rs),
             "statuses": statuses,
             "failed": [r["index"] for r in rs if _failed(r)],
         }

@@ -159,6 +159,20 @@ def build_tables(cfg: VehicleConfig, out: str | os.PathLike, *, progress: bool =
         say(f"margins: distance to the cloud's boundary over the pose axes, largest {margin.max():.3f} m "
             f"(median over slices of each slice's largest: {float(np.median(margin.max(axis=1))):.3f} m), "
             f"{t_margin:.2f} s")
+    inter = []                      # (name, τ, points, controls, cost, paths, margin) of A(jΔ/N)
+    if cfg.cloud.intermediate > 1:
+        from asmpc.offline.intermediate import intermediate_name, prefix_cloud, running_cost_json
+        from asmpc.offline.margins import margins_for
+        Ng, S1 = cfg.cloud.intermediate, sliced.paths.shape[2] - 1
+        rc = running_cost_json(cfg.cost)
+        for j in range(1, Ng):
+            k = j * S1 // Ng
+            pts_j, ctl_j, cost_j, paths_j, _ = prefix_cloud(sliced.paths, sliced.controls, sliced.cost, k, rc,
+                                                             h.segment_s)
+            inter.append((intermediate_name(j, Ng), j * h.delta_s / Ng, pts_j, ctl_j, cost_j, paths_j,
+                          margins_for(cfg, pts_j)))
+            say(f"intermediate cloud t = {j * h.delta_s / Ng:.3g} s: {pts_j.shape[1]} points, largest margin "
+                f"{inter[-1][-1].max():.3f} m")
 
     problem = problem_from_config(cfg)
     bar = _Progress(progress, problem.max_iterations)
@@ -269,6 +283,15 @@ def build_tables(cfg: VehicleConfig, out: str | os.PathLike, *, progress: bool =
     if margin is not None:
         datasets[f"{cg}/margin"] = margin
         attrs["/build"]["margin_seconds"] = t_margin
+    for name, tau, pts_j, ctl_j, cost_j, paths_j, mg_j in inter:
+        g = f"/clouds/{name}"
+        manifest["clouds"][name] = {"slices": P, "slice_axes": slice_axes, "time_s": tau}
+        attrs[g] = {**attrs[cg], "delta_s": tau, "time_s": tau, "segments": int(ctl_j.shape[1]),
+                    "n_sequences": int(ctl_j.shape[0]), "intermediate_of": cname}
+        datasets.update({f"{g}/points": pts_j, f"{g}/controls": ctl_j, f"{g}/cost": cost_j,
+                         f"{g}/paths": paths_j, f"{g}/margin": mg_j})
+    if inter:
+        attrs["/"]["manifest_json"] = json.dumps(manifest, sort_keys=True)
     if horizon_tables is not None:
         attrs[vg]["kind"] = "finite_horizon"
         attrs[vg]["times_s"] = horizon_tables.times_s

@@ -38,6 +38,7 @@ from asmpc.online.clock import work_ns
 from asmpc.online.cloud_order import coarse_to_fine_order
 from asmpc.online.entry import TargetEntry, path_running_cost
 from asmpc.online.obstacles import DetourCost, PathMask, cost_per_metre, running_estimate
+from asmpc.online.observer import DriftObserver
 
 
 #: what the step accepts as a state: the model's n state values (x, y, ψ and, for a dynamic
@@ -79,6 +80,23 @@ class _Slice:
         self.pred_list = full[:, replan_k].tolist()           # state where a replanned decision ends
 
 
+class _Intermediate:
+    """One intermediate cloud A(jΔ/N_γ) (asmpc/offline/intermediate.py) as RAS corrections use
+    it: pose points per slice (P, N_j, 3), margins (P, N_j), per-sample controls (N_j, k_j, m),
+    full end states (P, N_j, n) for predictions."""
+
+    def __init__(self, cloud, pose_axes):
+        ix, iy, ipsi = pose_axes
+        pts = np.asarray(cloud.points, float)
+        self.full = pts
+        self.pose = np.ascontiguousarray(pts[:, :, [ix, iy, ipsi]])
+        mg = getattr(cloud, "margin", None)
+        self.margin = np.zeros(pts.shape[:2]) if mg is None else np.asarray(mg, float)
+        self.controls = np.asarray(cloud.controls, float)
+        self.time_s = float(cloud.time_s)
+        self.sample_s = self.time_s / self.controls.shape[1]
+
+
 class Controller:
     """Set up once per artifact (OSQP-style), then call :meth:`step` every Δ (or every
     ``replan_s``).
@@ -106,25 +124,52 @@ class Controller:
     sampled velocities (see the module docstring); obstacles, target entry and detours use
     the nearest slice's paths (the blend is used for the values only). With a current
     estimate, the end points are shifted by c Δ exactly; obstacles are inflated by |c| Δ
-    (conservative: the drift of any sample is at most that) and target entry is not scored
-    (the caller replans when the vehicle enters the target set).
+    (conservative: the drift of any sample is at most that) and target entry is scored on the
+    drifted path samples (sample k moved by c t_k).
     """
 
     def __init__(self, tables: Tables, budget_us: float | None = None, chunk_size: int | None = None,
                  obstacle_margin_m: float | None = None, replan_s: float | None = None,
                  detour_slack_m: float | None = None, detours: bool = True, mode: str = "as",
-                 gamma_m: float = 0.0, n_gamma: int = 1):
+                 gamma_m: float | str = 0.0, n_gamma: int = 1, observe_current: bool | None = None,
+                 observer_gain: float = 0.3, corrections: str = "redecide"):
         self.tables = tables
-        # RAS-MPC (SPEC §7, experimental): choose z* among points with margin >= gamma_m, decide
-        # for Δ / n_gamma, and correct n_gamma - 1 times inside Δ (:meth:`correct`)
+        # RAS-MPC (SPEC §7): choose z* among points with margin >= γ (fixed, or "auto": estimated
+        # on line by the drift observer), decide for Δ / n_gamma, and correct n_gamma - 1 times
+        # inside Δ (:meth:`correct`); the drift observer (asmpc/online/observer.py) adds the
+        # current learnt from prediction errors to the caller's estimate
         if mode not in ("as", "ras"):
             raise ValueError(f"mode must be 'as' or 'ras', got {mode!r}")
-        self.mode, self.gamma_m, self.n_gamma = mode, float(gamma_m), int(n_gamma)
+        self.mode, self.n_gamma = mode, n_gamma
+        self.gamma_auto = isinstance(gamma_m, str)
+        if self.gamma_auto and gamma_m != "auto":
+            raise ValueError(f"gamma_m must be a number of metres >= 0 or 'auto', got {gamma_m!r}")
+        if not self.gamma_auto:
+            try:
+                gamma_m = float(gamma_m)
+            except (TypeError, ValueError):
+                raise ValueError(f"gamma_m must be a number of metres >= 0 or 'auto', got {gamma_m!r}") from None
+            if not (math.isfinite(gamma_m) and gamma_m >= 0):
+                raise ValueError(f"gamma_m must be a number of metres >= 0 or 'auto', got {gamma_m!r}")
+        if isinstance(n_gamma, bool) or not isinstance(n_gamma, (int, np.integer)) or not 1 <= n_gamma <= 64:
+            raise ValueError(f"n_gamma must be an integer in 1..64, got {n_gamma!r}")
+        self.n_gamma = int(n_gamma)
+        # inside Δ: "feasibility" (SPEC §7 step 5: corrections towards z* with no V, :meth:`correct`)
+        # or "redecide" (every Δ/N_γ a full step from the measured state: V, the γ-shrunk set and
+        # the observed current); docs/design.md, "RAS-MPC", for what each measured
+        if corrections not in ("feasibility", "redecide"):
+            raise ValueError(f"corrections must be 'feasibility' or 'redecide', got {corrections!r}")
+        self.corrections = corrections
+        #: feasibility-only corrections the caller makes after each step (0: every decision is a step)
+        self.corrections_per_step = self.n_gamma - 1 if (mode == "ras" and corrections == "feasibility") else 0
+        self.gamma_m = 0.0 if self.gamma_auto else float(gamma_m)
+        self.observe_current = (mode == "ras") if observe_current is None else bool(observe_current)
+        self.observer = DriftObserver(observer_gain, max_mps=self.MAX_CURRENT_MPS) if self.observe_current else None
+        self.gamma_in_use_m = None if mode == "as" else self.gamma_m    # γ of the last RAS decision [m]
+        self.current_in_use = None                                      # current the last step planned with
         if mode == "ras":
-            if not (self.n_gamma >= 1 and math.isfinite(self.gamma_m) and self.gamma_m >= 0):
-                raise ValueError(f"n_gamma must be >= 1 and gamma_m >= 0, got {n_gamma!r}, {gamma_m!r}")
-            if self.gamma_m > 0 and getattr(cloud_view_margin(tables), "size", 0) == 0:
-                raise ValueError("mode 'ras' with gamma_m > 0 needs cloud margins in the tables "
+            if (self.gamma_auto or self.gamma_m > 0) and getattr(cloud_view_margin(tables), "size", 0) == 0:
+                raise ValueError("mode 'ras' with gamma_m > 0 or 'auto' needs cloud margins in the tables "
                                  "(build with [cloud] margins = true)")
             replan_s = tables.delta_s / self.n_gamma if replan_s is None else replan_s
         self.obstacle_margin_m = float(tables.obstacle_margin_m if obstacle_margin_m is None else obstacle_margin_m)
@@ -217,14 +262,36 @@ class Controller:
                 end = sl.points[:, cols]
                 self._leaves[p_] = np.any((end < lo_v - tol) | (end > hi_v + tol), axis=1)
             gcost = gcost + value.v_max * self._leaves
-        if self.mode == "ras" and self.gamma_m > 0:
-            # the γ-shrunk set: points closer than γ to the cloud's boundary cost v_max more
+        # the γ-shrunk set (RAS): points closer than γ to the cloud's boundary (in any slice:
+        # the smallest margin over the slices, so the blend never needs its own) cost v_max more;
+        # γ may change per step ("auto"), so the penalty is added to the evaluator's cost row
+        self._ras = mode == "ras"
+        self._gpen, self._gpen_gamma = None, None
+        if self._ras and (self.gamma_auto or self.gamma_m > 0):
             mg = np.asarray(cloud_view_margin(tables), float)[:, order]          # (P, N), controller order
-            if float(mg.max()) < self.gamma_m:
+            self._margin_min = mg.min(axis=0)
+            top = float(self._margin_min.max())
+            if self.gamma_m > top:
                 raise ValueError(f"gamma_m = {self.gamma_m:g} m is larger than the largest margin in the cloud "
-                                 f"({float(mg.max()):.3g} m): no point could ever be chosen")
-            gcost = gcost + value.v_max * (mg < self.gamma_m)
+                                 f"({top:.3g} m): no point could ever be chosen")
+            if self.observer is not None:         # "auto" keeps at least a quarter of the points eligible
+                self.observer.gamma_cap_m = float(np.quantile(self._margin_min, 0.75))
+            elif self.gamma_auto:
+                raise ValueError("gamma_m = 'auto' is estimated by the drift observer: observe_current must be on")
+            self.max_margin_m = top
+        else:
+            self._margin_min = None
+            self.max_margin_m = None
         self._gpts, self._gcost = gpts, gcost
+        self._near = mid
+        # RAS corrections through A_f ∩ A_b: the clouds at the intermediate times jΔ/N_γ, when
+        # the tables hold them ([cloud] intermediate = N_γ); else the Δ cloud's path samples
+        self._inter = None
+        if self._ras and self.n_gamma > 1:
+            clouds = getattr(tables, "clouds", None) or {}
+            names = [f"{tables.cloud_name}_t{j}of{self.n_gamma}" for j in range(1, self.n_gamma)]
+            if all(nm in clouds for nm in names):
+                self._inter = [_Intermediate(clouds[nm], pose_axes) for nm in names]
         self._blend = P > 1 and self._selector.selection == "interpolate"
         if self._blend:          # per interpolation cell, the corner slices stacked for one matmul
             self._stack_pts = slice_stack(gpts.reshape(P, -1), self._selector)     # (cells, 2^k, ng*N)
@@ -448,7 +515,10 @@ class Controller:
             return ""
         v = [s[a] for a in self._vel_axes]
         near, clamped = self._selector.select(v)
+        self._near = near
         self._use(self._slices[near])
+        if self._ras:
+            self._loaded = None      # the γ penalty is added to the cost row below: reload it
         if self._blend:
             cell = self._selector.cell
             w = self._wbuf
@@ -472,9 +542,62 @@ class Controller:
             self._parts_loaded = self._loaded
 
     # ------------------------------------------------------------------ RAS corrections
+    def reset(self) -> None:
+        """Forget the last plan and the drift observer's estimates (a new mission)."""
+        self.last_plan = None
+        self.current_in_use = None
+        if self.observer is not None:
+            self.observer.reset()
+
+    def discard_prediction(self) -> None:
+        """The caller did not fly the last decision to its end (its hold was cut): the drift
+        observer must not compare the next state with that decision's prediction."""
+        if self.observer is not None:
+            self.observer.discard()
+
+    def _ras_prepare(self, state, current):
+        """RAS, before a step or correction: update the drift observer from the measured
+        position, choose γ, put the γ penalty in the cost row; returns the current to plan with
+        (the caller's, or an invalid one unchanged for the step to refuse)."""
+        full = parse_vector(state, self._n)[0]
+        obs = self.observer
+        if obs is not None and full is not None:
+            ix, iy = self._pose_axes[0], self._pose_axes[1]
+            obs.update(float(full[ix]), float(full[iy]))
+        if obs is not None:
+            c = None
+            if current is not None:
+                c, why = parse_vector(current, 2)
+                if why is not None or not math.hypot(c[0], c[1]) <= self.MAX_CURRENT_MPS:
+                    return current                   # refused by the step as invalid_current
+            current = obs.current(c)
+        self.current_in_use = current
+        if self._margin_min is not None:
+            g = obs.gamma_m() if self.gamma_auto else self.gamma_m
+            self.gamma_in_use_m = g
+            if g != self._gpen_gamma:
+                self._gpen = self._v_max * (self._margin_min < g)
+                self._gpen_gamma = g
+            if not self._multi:                      # one slice: its cost row plus the penalty
+                np.add(self._gcost[0], self._gpen, out=self._full_cost)
+                self._parts_loaded = None
+        return current
+
+    def _ras_expect(self, d):
+        """RAS, after a decision: the drift observer expects its predicted position."""
+        if self.observer is None:
+            return
+        if d.is_fallback or d.index < 0 or not d.hold_s > 0:
+            self.observer.discard()
+            return
+        ix, iy = self._pose_axes[0], self._pose_axes[1]
+        self.observer.expect(float(d.predicted_state[ix]), float(d.predicted_state[iy]), d.hold_s,
+                             self._delta_s)
+
     def _remember_plan(self, state, d, current):
         """RAS: the world state at Δ of the point the step chose (z*), or None for a fallback."""
         self.last_plan = None
+        self._ras_expect(d)
         if d.is_fallback or d.index < 0:
             return
         full = parse_vector(state, self._n)[0]
@@ -494,41 +617,107 @@ class Controller:
         applied for Δ / n_gamma. Never raises (a fallback with the status saying why)."""
         t0 = time.perf_counter_ns()
         try:
-            full, why = parse_vector(state, self._n)
-            if why is not None:
-                return self._fallback(Status.INVALID_STATE, t0, None, f"state: {why}")
-            z, why = parse_vector(plan_state, self._n)
-            if why is not None:
-                return self._fallback(Status.INVALID_TARGET, t0, full, f"plan state: {why}")
-            cx = cy = 0.0
-            if current is not None:
-                c, why = parse_vector(current, 2)
-                if why is not None or math.hypot(c[0], c[1]) > self.MAX_CURRENT_MPS:
-                    return self._fallback(Status.INVALID_CURRENT, t0, full, f"current: {why or 'too fast'}")
-                cx, cy = c
-            if self._multi:
-                self._select(full)
-            s = self._pose(full)
-            k = int(round(min(max(remaining_s, self._sample_s), self._delta_s) / self._sample_s))
-            ix, iy, ipsi = self._pose_axes
-            zx, zy = z[ix] - cx * remaining_s - s[0], z[iy] - cy * remaining_s - s[1]
-            cb, sb = math.cos(s[2]), math.sin(s[2])
-            bx, by = cb * zx + sb * zy, -sb * zx + cb * zy
-            dpsi = _wrap(z[ipsi] - s[2])
-            P = self._slice.paths
-            hs = self._heading_scale
-            d2 = (P[:, k, 0] - bx) ** 2 + (P[:, k, 1] - by) ** 2 + (hs * (np.remainder(P[:, k, 2] - dpsi + math.pi,
-                                                                                     2 * math.pi) - math.pi)) ** 2
-            i = int(np.argmin(d2))
-            kk = self._replan_k
-            dur = kk * self._sample_s
-            segs = min(len(self._controls[i]), int(math.ceil(dur / self._segment_s - 1e-9)))
-            pred = self._world(full, self._slice.full_paths[i, kk], (cx * dur, cy * dur) if cx or cy else None)
-            return Decision(self._controls[i][:segs], self._segment_s, pred, math.nan, self._order_list[i], Status.OK,
-                            (time.perf_counter_ns() - t0) / 1e3, self._N,
-                            f"ras correction: {math.sqrt(float(d2[i])):.3g} from the plan", duration_s=dur)
+            if self._ras or self.observer is not None:
+                current = self._ras_prepare(state, current)
+            d = self._correct(t0, state, plan_state, remaining_s, current)
+            if self._ras or self.observer is not None:
+                self._ras_expect(d)
+            return d
         except Exception as exc:
             return self._fallback(Status.INTERNAL_ERROR, t0, None, f"{type(exc).__name__}: {exc}"[:300])
+
+    def _correct(self, t0, state, plan_state, remaining_s, current):
+        full, why = parse_vector(state, self._n)
+        if why is not None:
+            return self._fallback(Status.INVALID_STATE, t0, None, f"state: {why}")
+        z, why = parse_vector(plan_state, self._n)
+        if why is not None:
+            return self._fallback(Status.INVALID_TARGET, t0, full, f"plan state: {why}")
+        cx = cy = 0.0
+        if current is not None:
+            c, why = parse_vector(current, 2)
+            if why is not None or math.hypot(c[0], c[1]) > self.MAX_CURRENT_MPS:
+                return self._fallback(Status.INVALID_CURRENT, t0, full, f"current: {why or 'too fast'}")
+            cx, cy = c
+        if self._multi:
+            self._select(full)
+        s = self._pose(full)
+        if self._inter is not None:
+            d = self._correct_inter(t0, full, s, z, remaining_s, cx, cy)
+            if d is not None:
+                return d
+        k = int(round(min(max(remaining_s, self._sample_s), self._delta_s) / self._sample_s))
+        ix, iy, ipsi = self._pose_axes
+        zx, zy = z[ix] - cx * remaining_s - s[0], z[iy] - cy * remaining_s - s[1]
+        cb, sb = math.cos(s[2]), math.sin(s[2])
+        bx, by = cb * zx + sb * zy, -sb * zx + cb * zy
+        dpsi = _wrap(z[ipsi] - s[2])
+        if self._multi and self._loaded == -1:
+            # the blend of the corner slices' samples (as the step's values and predictions):
+            # the nearest slice alone is off by up to ~0.6 m on the LAUV (benchmarks/slice_accuracy.py)
+            sel = self._selector
+            Pk = sum(w * self._slices[q].paths[:, k] for w, q in zip(sel.weights.tolist(), sel.index) if w)
+        else:
+            Pk = self._slice.paths[:, k]
+        hs = self._heading_scale
+        d2 = (Pk[:, 0] - bx) ** 2 + (Pk[:, 1] - by) ** 2 + (hs * (np.remainder(Pk[:, 2] - dpsi + math.pi,
+                                                                             2 * math.pi) - math.pi)) ** 2
+        i = int(np.argmin(d2))
+        kk = self._replan_k
+        dur = kk * self._sample_s
+        segs = min(len(self._controls[i]), int(math.ceil(dur / self._segment_s - 1e-9)))
+        pred = self._world(full, self._sample_at(i, kk), (cx * dur, cy * dur) if cx or cy else None)
+        return Decision(self._controls[i][:segs], self._segment_s, pred, math.nan, self._order_list[i], Status.OK,
+                        (time.perf_counter_ns() - t0) / 1e3, self._N,
+                        f"ras correction: {math.sqrt(float(d2[i])):.3g} from the plan", duration_s=dur)
+
+    def _correct_inter(self, t0, full, s, z, remaining_s, cx, cy):
+        """The correction through A_f ∩ A_b with the intermediate clouds: among the points y of
+        A_f(x, h) (h = Δ/N_γ, the hold), the one from which z* lies deepest inside A_f(y, τ − h)
+        (τ = ``remaining_s``): score = margin of the nearest point of A(τ − h) to y⁻¹ z* minus
+        the distance to it (distance only when τ − h = 0: y must be z*). None when
+        ``remaining_s`` is not a multiple of h (the caller then uses the path samples)."""
+        inter = self._inter
+        h = inter[0].time_s
+        left = remaining_s / h
+        j = int(round(left))
+        if j < 1 or abs(left - j) > 1e-6 or j > len(inter) + 1:
+            return None
+        p = self._near if self._multi else 0
+        ix, iy, ipsi = self._pose_axes
+        # z* in the body frame at x, the current's drift over τ taken off (samples drift by c t)
+        zx, zy = z[ix] - cx * remaining_s - s[0], z[iy] - cy * remaining_s - s[1]
+        cb, sb = math.cos(s[2]), math.sin(s[2])
+        bx, by = cb * zx + sb * zy, -sb * zx + cb * zy
+        bpsi = _wrap(z[ipsi] - s[2])
+        Y = inter[0].pose[p]                                        # candidates y (C, 3), body frame
+        # z* relative to each candidate: r = y⁻¹ z*
+        c_, s_ = np.cos(Y[:, 2]), np.sin(Y[:, 2])
+        dx, dy = bx - Y[:, 0], by - Y[:, 1]
+        rx, ry = c_ * dx + s_ * dy, -s_ * dx + c_ * dy
+        rpsi = np.remainder(bpsi - Y[:, 2] + math.pi, 2 * math.pi) - math.pi
+        hs = self._heading_scale
+        if j == 1:                                                  # the last hold: y must be z*
+            score = -np.sqrt(rx * rx + ry * ry + (hs * rpsi) ** 2)
+            dist = -score
+        else:
+            Q = inter[j - 2].pose[p]                                # A(τ − h) (M, 3)
+            mq = inter[j - 2].margin[p]
+            ex = rx[:, None] - Q[None, :, 0]
+            ey = ry[:, None] - Q[None, :, 1]
+            ep = np.remainder(rpsi[:, None] - Q[None, :, 2] + math.pi, 2 * math.pi) - math.pi
+            d2 = ex * ex + ey * ey + (hs * ep) ** 2                 # (C, M)
+            q = d2.argmin(axis=1)
+            dist = np.sqrt(d2[np.arange(len(q)), q])
+            score = mq[q] - dist
+        i = int(np.argmax(score))
+        dur = h
+        ctl = inter[0].controls[i]
+        pred = self._world(full, inter[0].full[p, i], (cx * dur, cy * dur) if cx or cy else None)
+        return Decision(ctl, inter[0].sample_s, pred, math.nan, -1 - i, Status.OK,
+                        (time.perf_counter_ns() - t0) / 1e3, len(Y),
+                        f"ras correction (A_f ∩ A_b): z* {float(dist[i]):.3g} from the set reachable in "
+                        f"{remaining_s - h:.3g} s", duration_s=dur)
 
     # ------------------------------------------------------------------ the step
     def step(self, state: PoseLike, target: PoseLike, obstacles: ObstaclesLike = (), current=None) -> Decision:
@@ -544,9 +733,13 @@ class Controller:
         """
         t0 = time.perf_counter_ns()
         try:
+            if self._ras or self.observer is not None:
+                current = self._ras_prepare(state, current)
             d = self._step(t0, state, target, obstacles, current)
-            if self.mode == "ras":
+            if self._ras:
                 self._remember_plan(state, d, current)
+            elif self.observer is not None:
+                self._ras_expect(d)
             return d
         except Exception as exc:   # the control loop must never see an exception
             try:                   # nothing here may raise either: parse_vector never does
@@ -597,6 +790,8 @@ class Controller:
                                   f"obstacles must be an iterable of (x, y, radius >= 0) triples of real "
                                   f"finite numbers: {why}")
         notes = self._select(full) if self._multi else ""
+        if self._multi and self._gpen is not None:
+            self._full_cost += self._gpen              # RAS: the γ-shrunk set (after the slice choice)
         if obs is not None:
             # far centres dropped or made local (nothing below can overflow); inside = contains s
             reach = self._reach + self.obstacle_margin_m + 1.0
@@ -644,9 +839,11 @@ class Controller:
         # finishing inside the horizon is scored only from outside the target set: inside it
         # (V = 0) every path would "enter" at its first sample and the vehicle would creep
         near_target = inside_target = False
-        if self._entry_on and tx * tx + ty * ty <= self._entry_r2:     # the target within reach
+        r_entry2 = self._entry_r2 if not drifting else \
+            (math.sqrt(self._entry_r2) + math.hypot(cx, cy) * self._delta_s) ** 2
+        if self._entry_on and tx * tx + ty * ty <= r_entry2:     # the target within reach
             inside_target = math.hypot(ex, ey) <= self._entry.tol_p and abs(eth) <= self._entry.tol_h
-            near_target = not inside_target and not drifting
+            near_target = not inside_target
         if obs is None and not near_target:
             fast = self._fast(t0, full, budget_ns, inside_target, (cx, cy) if drifting else None, notes)
             if fast is not None:   # no obstacle, no entry: the common step
@@ -695,7 +892,9 @@ class Controller:
         # finishing inside the horizon: paths that enter the target set part-way
         entries = None
         if near_target:
-            entries = self._entry.entries(tx, ty, _wrap(phi))
+            # under a current, sample k drifts by c t_k (body frame: R(-θ) c)
+            entries = self._entry.entries(tx, ty, _wrap(phi),
+                                          (cb * cx + sb * cy, -sb * cx + cb * cy) if drifting else None)
             if not len(entries[0]):
                 entries = None
         best_j, best_i, evaluated = self._evaluate(deadline, blocked, penalty, cut)

@@ -90,15 +90,23 @@ class TargetEntry:
     def enabled(self) -> bool:
         return self.tol_p > 0.0 and self.tol_h > 0.0
 
-    def entries(self, bx: float, by: float, phi: float):
+    def entries(self, bx: float, by: float, phi: float, drift=None):
         """Paths that enter the target, for the target at (bx, by) in the body frame and the
         heading offset ``phi`` = θ - θ_target. Returns (paths, samples k >= 1, cost up to k)
         as arrays (possibly empty). Broad phase: the samples listed in the grid cells that
-        meet the target disk; exact test on those only."""
+        meet the target disk; exact test on those only.
+
+        ``drift``: None or the current (w_x, w_y) in the body frame [m/s]; sample k (time
+        t_k = k · sample_s) then lies at p_k + w t_k (a kinematic current: exact), so the
+        broad phase widens the disk by |w| Δ and the exact test moves every sample."""
         empty = np.empty(0, dtype=np.intp)
         tol, h, lo, nx = self.tol_p, self._h, self._lo, self._nx
-        ix0, ix1 = int(math.floor((bx - tol - lo) / h)), int(math.floor((bx + tol - lo) / h))
-        iy0, iy1 = int(math.floor((by - tol - lo) / h)), int(math.floor((by + tol - lo) / h))
+        wide = tol
+        if drift is not None:
+            wx, wy = float(drift[0]), float(drift[1])
+            wide = tol + math.hypot(wx, wy) * self.sample_s * self._S1
+        ix0, ix1 = int(math.floor((bx - wide - lo) / h)), int(math.floor((bx + wide - lo) / h))
+        iy0, iy1 = int(math.floor((by - wide - lo) / h)), int(math.floor((by + wide - lo) / h))
         ix0, iy0, ix1, iy1 = max(ix0, 0), max(iy0, 0), min(ix1, nx - 1), min(iy1, nx - 1)
         if ix0 > ix1 or iy0 > iy1:
             return empty, empty, np.empty(0)
@@ -109,6 +117,10 @@ class TargetEntry:
             return empty, empty, np.empty(0)
         dx = self._pxf[f] - bx
         dy = self._pyf[f] - by
+        if drift is not None:
+            t = (f // self.N + 1) * self.sample_s             # sample k + 1 of px1 row k
+            dx = dx + wx * t
+            dy = dy + wy * t
         f = f[dx * dx + dy * dy <= tol * tol]
         if f.size:
             # |wrap(θ_k + phi)| <= tol_h with θ_k in [0, 2π): d = θ_k - a, a = (-phi) mod 2π

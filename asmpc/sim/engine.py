@@ -182,6 +182,11 @@ class Agent:
         self.sat_by = np.zeros(p.m, int)
         self.xte: list = []
         self.pred_legs: list = []
+        self.gammas: list = []
+        self.ras_left, self.ras_plan, self.ras_k, self.ras_remaining, self.corrections = 0, None, -1, 0.0, 0
+        reset = getattr(self.controller, "reset", None)
+        if reset is not None:            # a controller reused across missions forgets the last one
+            reset()
         self._compiled()
         x = p.x
         c0 = field.at(float(x[self.ix]), float(x[self.iy]))
@@ -227,6 +232,10 @@ class Agent:
         if self.k >= len(self.waypoints):
             self.done = True
         if hit:
+            if self.queue:               # the hold was cut: its prediction will not be met
+                fn = getattr(self.controller, "discard_prediction", None)
+                if fn is not None:
+                    fn()
             self.queue = []              # a new decision at this sample
         return hit
 
@@ -294,10 +303,14 @@ class Agent:
             d = self.controller.step(sample, target, self.obstacles)
         else:
             d = self.controller.step(sample, target, self.obstacles, current=est)
+        g = getattr(self.controller, "gamma_in_use_m", None) if ras else None
+        if g is not None:
+            self.gammas.append(float(g))
         if ras and not corrected:
             plan = getattr(self.controller, "last_plan", None)
             self.ras_plan, self.ras_k = plan, self.k
-            self.ras_left = self.controller.n_gamma - 1 if plan is not None else 0
+            self.ras_left = getattr(self.controller, "corrections_per_step", self.controller.n_gamma - 1) \
+                if plan is not None else 0
             self.ras_remaining = self.controller.tables.delta_s - d.hold_s
         self.steps += 1
         self.step_us.append(d.elapsed_us)
@@ -397,7 +410,14 @@ class Agent:
             samples=self.samples, saturated_samples=self.saturated, clamped_samples=self.clamped,
             saturated_by_control={nm: int(c) for nm, c in zip(self.control_names, self.sat_by)},
             limit_violations=self.violations, control_lower=p.lower.tolist(), control_upper=p.upper.tolist(),
-            lag_s=list(p.lag_s), current_kind=self.current_kind, current_estimate=self.estimate)
+            lag_s=list(p.lag_s), current_kind=self.current_kind, current_estimate=self.estimate,
+            mode=str(getattr(self.controller, "mode", "as")), gamma_m=np.asarray(self.gammas, float),
+            corrections=self.corrections, observed_current=self._observed(),
+            plant_parameter_scale=dict(getattr(p, "parameter_scale", {}) or {}))
+
+    def _observed(self):
+        obs = getattr(self.controller, "observer", None)
+        return None if obs is None else tuple(obs.current())
 
 
 class Engine:
@@ -441,8 +461,10 @@ class Engine:
 
 
 def make_agent(controller, model, running_cost, scenario, name="vehicle") -> Agent:
-    """The agent of a :class:`asmpc.config.ScenarioConfig`: ``model`` is the plant's model
-    (the true dynamics, with the scenario's ``[plant]`` limits and lags)."""
+    """The agent of a :class:`asmpc.config.ScenarioConfig`: ``model`` is the vehicle's model (the
+    tables' own); the plant flies it with the scenario's ``[plant]`` model error (``parameter_scale``,
+    ``model_error``: :func:`asmpc.sim.plant.plant_model`), limits and lags. The nominal speed of
+    ``leg_time_ratio`` stays the nominal model's, so ratios compare across model errors."""
     plant = Plant.from_config(model, running_cost, getattr(scenario, "plant", None))
     sym = getattr(model, "symmetry", None)
     axes = tuple(sym.pose_axes) if sym is not None and len(getattr(sym, "pose_axes", ())) >= 3 else (0, 1, 2)

@@ -78,6 +78,13 @@ class MissionResult:
     lag_s: list = field(default_factory=list)
     current_kind: str = "none"
     current_estimate: str = "none"
+    # controller mode (RAS-MPC: docs/design.md)
+    mode: str = "as"
+    gamma_m: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)   # γ per RAS step [m]
+    corrections: int = 0                    # RAS feasibility-only corrections inside Δ
+    observed_current: tuple | None = None   # the drift observer's last estimate (c_x, c_y) [m/s]
+    #: the plant's model error flown: {parameter: factor} ({} = the nominal model; asmpc.sim.plant)
+    plant_parameter_scale: dict = field(default_factory=dict)
 
     @property
     def leg_time_ratio(self) -> list:
@@ -123,4 +130,9 @@ class MissionResult:
             "actuator_limits": {"lower": list(self.control_lower), "upper": list(self.control_upper),
                                 "lag_s": list(self.lag_s)},
             "current": {"kind": self.current_kind, "estimate": self.current_estimate},
+            "mode": self.mode,
+            "gamma_m": _pcts(self.gamma_m, (50, 95)) if len(self.gamma_m) else None,
+            "corrections": int(self.corrections),
+            "observed_current_mps": None if self.observed_current is None else [float(v) for v in self.observed_current],
+            "plant_parameter_scale": {k: float(v) for k, v in self.plant_parameter_scale.items()},
         }
