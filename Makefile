@@ -59,6 +59,7 @@ tamper: $(TABLES)
 # OK decisions into an obstacle, statuses per class; exit 1 if any check fails. FUZZ_ARGS=--json etc.
 fuzz: $(TABLES) $(AUV_TABLES)
 	$(BIN)/python benchmarks/fuzz_runtime.py --tables $(TABLES) --calls 120000 $(FUZZ_ARGS)
+	$(BIN)/python benchmarks/fuzz_runtime.py --tables $(TABLES) --calls 20000 --mode ras $(FUZZ_ARGS)
 	$(BIN)/python benchmarks/fuzz_auv.py $(AUV_TABLES) --calls 21000
 
 clean:

@@ -213,7 +213,12 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
     from asmpc.report.summary import to_json
     from asmpc.sim import run_mission
     try:
-        cfg = load_vehicle_config(config)
+        try:
+            cfg = load_vehicle_config(config, runtime_mode=mode)
+        except ConfigError as e:
+            if mode == "ras" and str(getattr(e, "key", "")).startswith("runtime.ras"):
+                _fail(f"{e} (asmpc-run --mode ras; [runtime.ras] values not written are the defaults)")
+            raise
         n = len(cfg.model.state_names)
         sc = load_scenario_config(scenario, n, segment_s=cfg.horizon.segment_s,
                                   n_controls=len(cfg.model.control_names))

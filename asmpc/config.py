@@ -579,8 +579,9 @@ def _ras_replan_problem(horizon: HorizonConfig, n_gamma: int) -> str | None:
     if abs(k - round(k)) > 1e-6 or round(k) < 1:
         steps = horizon.substeps_per_segment * horizon.segments
         ok = [d for d in range(1, min(steps, MAX_N_GAMMA) + 1) if steps % d == 0]
-        return (f"a divisor of the {steps} path samples per Δ (Δ / n_gamma = {horizon.delta_s / n_gamma:.6g} s "
-                f"is not a multiple of the cloud's path sample time {sample:.6g} s): one of {ok}")
+        return (f"a divisor of the {steps} path-sample intervals per Δ ({steps + 1} samples with the start; "
+                f"Δ / n_gamma = {horizon.delta_s / n_gamma:.6g} s is not a multiple of the cloud's path sample "
+                f"time {sample:.6g} s): one of {ok}")
     return None
 
 
@@ -860,8 +861,10 @@ def _slices(cl: _Reader, model, velocity_axes) -> dict:
     return out
 
 
-def load_vehicle_config(path, text: str | None = None) -> VehicleConfig:
-    """Read and validate a vehicle config; raises :class:`ConfigError` (never anything else)."""
+def load_vehicle_config(path, text: str | None = None, runtime_mode: str | None = None) -> VehicleConfig:
+    """Read and validate a vehicle config; raises :class:`ConfigError` (never anything else).
+    ``runtime_mode`` ("as" | "ras"): the mode that will be flown when it overrides runtime.mode
+    (asmpc-run --mode): the [runtime.ras] cross-checks run for that mode."""
     source, text, data = _parse_toml(path, text)
     r = _Reader(data, source)
 
@@ -1035,7 +1038,8 @@ def load_vehicle_config(path, text: str | None = None) -> VehicleConfig:
         samples = horizon.segments * horizon.substeps_per_segment
         if samples % cloud.intermediate:
             raise cl.error("intermediate", cloud.intermediate,
-                           f"a divisor of the cloud's {samples} path samples per Δ (horizon.segments x "
+                           f"a divisor of the cloud's {samples} path-sample intervals per Δ ({samples + 1} samples "
+                           f"with the start; horizon.segments x "
                            f"substeps per segment), so every intermediate time jΔ/N is a path sample")
         if not cloud.margins:
             raise cl.error("intermediate", cloud.intermediate, "cloud.margins = true as well (RAS-MPC's "
@@ -1066,7 +1070,7 @@ def load_vehicle_config(path, text: str | None = None) -> VehicleConfig:
     r.check_unknown()
     cfg = VehicleConfig(source, text, model, levels, horizon, cost, target, value, cloud, runtime,
                         terminal, backward)
-    check_ras(cfg)
+    check_ras(cfg, runtime_mode)
     w = check_work(cfg)
     if max_it < w.min_sweeps:
         raise v.error("max_iterations", max_it,

@@ -126,7 +126,9 @@ def bench_ras(tables_path, repeats):
     from asmpc.online import Controller, load_tables
     tb = load_tables(tables_path)
     has_margin = getattr(tb.clouds[tb.cloud_name], "margin", None) is not None
-    ctl = Controller(tb, mode="ras", n_gamma=3, gamma_m="auto" if has_margin else 0.0)
+    S1 = tb.clouds[tb.cloud_name].paths.shape[2] - 1
+    ng = max(d for d in (1, 2, 3) if S1 % d == 0)          # 3, or the largest that divides the samples
+    ctl = Controller(tb, mode="ras", n_gamma=ng, gamma_m="auto" if has_margin else 0.0)
     pose_axes, vel_axes = tb.symmetry["pose_axes"], tb.symmetry["velocity_axes"]
     c = tb.clouds[tb.cloud_name]
     rng = np.random.default_rng(2)
@@ -151,14 +153,14 @@ def bench_ras(tables_path, repeats):
             steps.append(t1 - t0)
         if plan is None:
             continue
-        for left in (2 * D / 3, D / 3):
+        for left in [j * D / ng for j in range(ng - 1, 0, -1)]:
             s2 = tuple(float(x) for x in d.predicted_state)
             t0 = time.perf_counter()
             d = ctl.correct(s2, plan, left)
             if k >= 200:
                 corr.append(time.perf_counter() - t0)
     return {"step": np.asarray(steps), "correct": np.asarray(corr), "model": tb.model_name,
-            "gamma": "auto" if has_margin else 0.0, "intermediate": ctl._inter is not None}
+            "gamma": "auto" if has_margin else 0.0, "intermediate": ctl._inter is not None, "n_gamma": ng}
 
 
 def main(argv=None):

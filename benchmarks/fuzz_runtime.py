@@ -281,9 +281,13 @@ def enters(paths, s, i, rows):
 
 
 # ------------------------------------------------------------------ run
-def run(tables_path: str, calls: int, seed: int, budget_us: float | None = None) -> dict:
+def run(tables_path: str, calls: int, seed: int, budget_us: float | None = None, mode: str = "as") -> dict:
     tables = load_tables(tables_path)
-    ctl = Controller(tables, budget_us=budget_us)
+    if mode == "ras":        # RAS-MPC: the drift observer and γ "auto" (when the tables hold margins) learn
+        has_margin = getattr(tables.clouds[tables.cloud_name], "margin", None) is not None   # from every call
+        ctl = Controller(tables, budget_us=budget_us, mode="ras", n_gamma=3, gamma_m="auto" if has_margin else 0.0)
+    else:
+        ctl = Controller(tables, budget_us=budget_us)
     paths = tables.cloud_paths
     rng = np.random.default_rng(seed)
     names = list(CLASSES)
@@ -371,12 +375,14 @@ def main(argv=None) -> int:
     ap.add_argument("--budget-us", type=float, default=None,
                     help="step budget [us] (default: the artifact's; a large one makes every decision complete)")
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
+    ap.add_argument("--mode", choices=("as", "ras"), default="as",
+                    help="controller mode (ras: observer and γ auto learn from the fuzzed calls)")
     a = ap.parse_args(argv)
-    res = run(a.tables, a.calls, a.seed, a.budget_us)
+    res = run(a.tables, a.calls, a.seed, a.budget_us, a.mode)
     if a.json:
         print(json.dumps(res, indent=2))
     else:
-        print(f"runtime fuzz: {res['calls']} step calls, seed {res['seed']}, tables {res['tables']}, "
+        print(f"runtime fuzz ({a.mode}): {res['calls']} step calls, seed {res['seed']}, tables {res['tables']}, "
               f"budget {res['budget_us']:.0f} us, "
               f"{res['wall_s']} s (step median {res['step_us']['median']:.0f} us, p99 {res['step_us']['p99']:.0f} us)")
         print(table(res))

@@ -19,6 +19,13 @@ def edit_toml(text: str, **keys) -> str:
     return text
 
 
+def without_ras_extras(text: str) -> str:
+    """The default config without its RAS-MPC extras (cloud margins, intermediate clouds), for
+    tests that change the horizon (an intermediate count must divide its path samples) or add
+    the extras themselves."""
+    return re.sub(r"^(margins|intermediate) = .*\n", "", text, flags=re.M)
+
+
 @pytest.fixture(scope="session")
 def default_config_text() -> str:
     return (EXAMPLES / "unicycle.toml").read_text()
@@ -27,9 +34,7 @@ def default_config_text() -> str:
 @pytest.fixture(scope="session")
 def small_config_text(default_config_text) -> str:
     """The unicycle on a coarse grid and a small control set: builds in a few seconds."""
-    # without the default's RAS extras (margins, intermediate clouds): tests add them where needed
-    text = re.sub(r"^(margins|intermediate) = .*\n", "", default_config_text, flags=re.M)
-    return edit_toml(text, levels="[3, 2]", segments="2", points="[31, 31, 16]",
+    return edit_toml(without_ras_extras(default_config_text), levels="[3, 2]", segments="2", points="[31, 31, 16]",
                      reference_levels="[5, 3]", max_iterations="300", tolerance="1e-5")
 
 

@@ -10,14 +10,14 @@ from asmpc.numerics import rk4_step
 from asmpc.numerics.se2 import wrap_angle
 from asmpc.offline import build_tables
 from asmpc.online import BackwardReach, load_tables
-from tests.conftest import edit_toml
+from tests.conftest import edit_toml, without_ras_extras
 
 TOL_P, TOL_H, H, SUB = 0.5, 0.5, 0.4, 4
 
 
 @pytest.fixture(scope="module")
 def bw(default_config_text, tmp_path_factory):
-    text = edit_toml(default_config_text, levels="[3, 2]", segments="2", points="[61, 61, 32]", reference_levels="[5, 3]")
+    text = edit_toml(without_ras_extras(default_config_text), levels="[3, 2]", segments="2", points="[61, 61, 32]", reference_levels="[5, 3]")
     text = text.replace("lower = [-12.0, -12.0,", "lower = [-5.0, -5.0,").replace("upper = [12.0, 12.0,", "upper = [5.0, 5.0,")
     text += (f'\n[backward]\nkind = "pose"\nposition_tolerance_m = {TOL_P}\nheading_tolerance_rad = {TOL_H}\n'
              'horizon_s = 2.4\n')

@@ -10,7 +10,7 @@ from asmpc.offline import ValueProblem, build_tables
 from asmpc.offline.cloud import build_cloud
 from asmpc.offline.horizon import solve_finite_horizon, terminal_quadratic
 from asmpc.online import Controller, load_tables
-from tests.conftest import edit_toml
+from tests.conftest import edit_toml, without_ras_extras
 
 
 def test_single_integrator_decisions_equal_brute_force_exactly():
@@ -39,7 +39,7 @@ def test_single_integrator_decisions_equal_brute_force_exactly():
 
 @pytest.fixture(scope="module")
 def vt_tables(default_config_text, tmp_path_factory):
-    text = edit_toml(default_config_text, levels="[3, 2]", segments="2", points="[41, 41, 32]", dt_s="1.0",
+    text = edit_toml(without_ras_extras(default_config_text), levels="[3, 2]", segments="2", points="[41, 41, 32]", dt_s="1.0",
                      merge_resolution="[0.0, 0.0, 0.0]", substeps="8", reference_levels="[5, 3]")
     text = text.replace("time = 1.0\ncontrol = [0.1, 0.0]", "time = 0.0\ncontrol = [0.1, 0.1]\nterminal = [1.0, 1.0, 0.5]")
     text = text.replace('kind = "pose"\nposition_tolerance_m = 0.25\nheading_tolerance_rad = 0.2', 'kind = "none"')

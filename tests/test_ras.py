@@ -39,9 +39,14 @@ def test_observer_converges_geometrically_and_caps():
         obs.update(c * h, 0.0)
         assert obs.current()[0] == pytest.approx(c * (1 - (1 - g) ** k), rel=1e-12)
     fast = DriftObserver(gain=1.0, max_mps=1.0)
+    for _ in range(3):                       # 0.9 m/s residual each time: the sum is capped
+        r = fast.current()[0]
+        fast.expect(r, 0.0, 1.0, 1.0)
+        fast.update(r + 0.9, 0.0)
+    assert math.hypot(*fast.current()) <= 1.0 and fast.rejected == 0
     fast.expect(0.0, 0.0, 1.0, 1.0)
-    fast.update(30.0, 40.0)
-    assert math.hypot(*fast.current()) <= 1.0
+    fast.update(30.0, 40.0)                  # 50 m/s: a jump, not a current
+    assert fast.rejected == 1 and math.hypot(*fast.current()) <= 1.0
 
 
 def test_observer_discard_and_bad_values():

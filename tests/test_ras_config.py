@@ -109,7 +109,7 @@ def test_ras_keys_are_accepted_in_as_mode(tmp_path, small_config_text):
     (None, "observe_current = 1", "runtime.ras.observe_current", "true or false"),
     (None, 'corrections = "replan"', "runtime.ras.corrections", "feasibility"),
     (None, "gama_m = 0.1", "runtime.ras.gama_m", "did you mean 'gamma_m'"),
-    ('"ras"', "n_gamma = 3", "runtime.ras.n_gamma", "path samples per Δ"),
+    ('"ras"', "n_gamma = 3", "runtime.ras.n_gamma", "path-sample intervals per Δ"),
     ('"ras"', 'gamma_m = "auto"\nn_gamma = 2\nobserve_current = false', "runtime.ras.observe_current",
      "gamma_m = 'auto'"),
 ])

@@ -1,4 +1,4 @@
-"""RAS-MPC, experimental first part (issue 10): the γ-shrunk choice and the feasibility-only
+"""RAS-MPC (issue 10): the γ-shrunk choice and the feasibility-only
 corrections inside Δ (Controller(mode="ras"), Controller.correct, the engine's loop)."""
 
 from __future__ import annotations

@@ -105,7 +105,7 @@ def result_dict(index, kind, sc, res, dubins_s) -> dict:
         "samples": int(getattr(res, "samples", 0)),
         "limit_violations": int(getattr(res, "limit_violations", 0)),
         "plant_parameter_scale": getattr(res, "plant_parameter_scale", None) or None,   # model-error runs
-        "corrections": int(getattr(res, "corrections", 0)),
+        "ras_corrections": int(getattr(res, "corrections", 0)),
         **_gamma_fields(res),
     }
 

@@ -131,7 +131,7 @@ class Controller:
     def __init__(self, tables: Tables, budget_us: float | None = None, chunk_size: int | None = None,
                  obstacle_margin_m: float | None = None, replan_s: float | None = None,
                  detour_slack_m: float | None = None, detours: bool = True, mode: str = "as",
-                 gamma_m: float | str = 0.0, n_gamma: int = 1, observe_current: bool | None = None,
+                 gamma_m: float | str = 0.0, n_gamma: int = 3, observe_current: bool | None = None,
                  observer_gain: float = 0.3, corrections: str = "redecide"):
         self.tables = tables
         # RAS-MPC (SPEC §7): choose z* among points with margin >= γ (fixed, or "auto": estimated
@@ -145,6 +145,8 @@ class Controller:
         if self.gamma_auto and gamma_m != "auto":
             raise ValueError(f"gamma_m must be a number of metres >= 0 or 'auto', got {gamma_m!r}")
         if not self.gamma_auto:
+            if isinstance(gamma_m, bool):
+                raise ValueError(f"gamma_m must be a number of metres >= 0 or 'auto', got {gamma_m!r}")
             try:
                 gamma_m = float(gamma_m)
             except (TypeError, ValueError):
@@ -163,15 +165,30 @@ class Controller:
         #: feasibility-only corrections the caller makes after each step (0: every decision is a step)
         self.corrections_per_step = self.n_gamma - 1 if (mode == "ras" and corrections == "feasibility") else 0
         self.gamma_m = 0.0 if self.gamma_auto else float(gamma_m)
+        if observe_current is not None and not isinstance(observe_current, (bool, np.bool_)):
+            raise ValueError(f"observe_current must be True, False or None, got {observe_current!r}")
         self.observe_current = (mode == "ras") if observe_current is None else bool(observe_current)
-        self.observer = DriftObserver(observer_gain, max_mps=self.MAX_CURRENT_MPS) if self.observe_current else None
+        if isinstance(observer_gain, bool) or not isinstance(observer_gain, (int, float, np.floating, np.integer)):
+            raise ValueError(f"observer_gain must be a number in (0, 1], got {observer_gain!r}")
+        self.observer = DriftObserver(float(observer_gain), max_mps=self.MAX_CURRENT_MPS) \
+            if self.observe_current else None
         self.gamma_in_use_m = None if mode == "as" else self.gamma_m    # γ of the last RAS decision [m]
         self.current_in_use = None                                      # current the last step planned with
         if mode == "ras":
             if (self.gamma_auto or self.gamma_m > 0) and getattr(cloud_view_margin(tables), "size", 0) == 0:
                 raise ValueError("mode 'ras' with gamma_m > 0 or 'auto' needs cloud margins in the tables "
                                  "(build with [cloud] margins = true)")
-            replan_s = tables.delta_s / self.n_gamma if replan_s is None else replan_s
+            want = tables.delta_s / self.n_gamma
+            if replan_s is not None and abs(float(replan_s) - want) > 1e-9:
+                raise ValueError(f"replan_s = {replan_s!r} s conflicts with n_gamma = {self.n_gamma}: in mode 'ras' "
+                                 f"every decision lasts Δ / n_gamma = {want:.6g} s (leave replan_s out)")
+            k = want / (tables.delta_s / (tables.clouds[tables.cloud_name].paths.shape[2] - 1))
+            if abs(k - round(k)) > 1e-6:
+                S1 = tables.clouds[tables.cloud_name].paths.shape[2] - 1
+                ok = [d for d in range(1, min(S1, 64) + 1) if S1 % d == 0]
+                raise ValueError(f"n_gamma = {self.n_gamma}: Δ / n_gamma = {want:.6g} s is not a whole number of the "
+                                 f"cloud's path-sample intervals ({S1} per Δ); n_gamma must be one of {ok}")
+            replan_s = want
         self.obstacle_margin_m = float(tables.obstacle_margin_m if obstacle_margin_m is None else obstacle_margin_m)
         self.budget_us = float(tables.budget_us if budget_us is None else budget_us)
         self.chunk_size = int(tables.chunk_size if chunk_size is None else chunk_size)
@@ -272,8 +289,8 @@ class Controller:
             self._margin_min = mg.min(axis=0)
             top = float(self._margin_min.max())
             if self.gamma_m > top:
-                raise ValueError(f"gamma_m = {self.gamma_m:g} m is larger than the largest margin in the cloud "
-                                 f"({top:.3g} m): no point could ever be chosen")
+                raise ValueError(f"gamma_m = {self.gamma_m:.6g} m is larger than the largest margin in the cloud "
+                                 f"({top:.6g} m): no point could ever be chosen")
             if self.observer is not None:         # "auto" keeps at least a quarter of the points eligible
                 self.observer.gamma_cap_m = float(np.quantile(self._margin_min, 0.75))
             elif self.gamma_auto:
@@ -610,11 +627,16 @@ class Controller:
                                      None if not c else (c[0] * D, c[1] * D))
 
     def correct(self, state: PoseLike, plan_state, remaining_s: float, current=None) -> Decision:
-        """RAS-MPC's feasibility-only correction (SPEC §7 step 5, experimental): from the sampled
-        ``state``, the cloud path whose state ``remaining_s`` from now lies nearest the planned
-        end state ``plan_state`` (world, from the last :meth:`step`; pose metric with heading
-        weighted like the Hausdorff distance, the current's drift over ``remaining_s`` included),
-        applied for Δ / n_gamma. Never raises (a fallback with the status saying why)."""
+        """RAS-MPC's feasibility-only correction (SPEC §7 step 5; ``corrections = "feasibility"``):
+        from the sampled ``state``, with ``remaining_s`` [s] left to the plan's end state
+        ``plan_state`` (z*, world, from :attr:`last_plan` of the last :meth:`step`), the controls
+        for the next Δ / n_gamma. With the tables' intermediate clouds: the point y of A(Δ/n_gamma)
+        from which z* lies deepest inside A(remaining_s − Δ/n_gamma) (A_f ∩ A_b, see
+        :meth:`_correct_inter`); else the cloud path whose state ``remaining_s`` ahead (blended
+        over the slices) is nearest z*. Pose metric with the heading weighted like the Hausdorff
+        distance; the current's drift over ``remaining_s`` is included. Works in either mode.
+        Never raises: bad input gets a fallback with the status saying why (INVALID_TARGET for a
+        bad ``plan_state`` or ``remaining_s``)."""
         t0 = time.perf_counter_ns()
         try:
             if self._ras or self.observer is not None:
@@ -633,6 +655,18 @@ class Controller:
         z, why = parse_vector(plan_state, self._n)
         if why is not None:
             return self._fallback(Status.INVALID_TARGET, t0, full, f"plan state: {why}")
+        if isinstance(remaining_s, bool) or not isinstance(remaining_s, (int, float, np.floating, np.integer)) \
+                or not (self._sample_s - 1e-9 <= remaining_s <= self._delta_s + 1e-9):
+            return self._fallback(Status.INVALID_TARGET, t0, full,
+                                  f"remaining_s must be a number of seconds in [{self._sample_s:.6g}, "
+                                  f"{self._delta_s:.6g}] (the time left to the plan's end), got {remaining_s!r}")
+        ix, iy = self._pose_axes[0], self._pose_axes[1]
+        gap = math.hypot(z[ix] - full[ix], z[iy] - full[iy])
+        far = self._reach + self.MAX_CURRENT_MPS * self._delta_s
+        if not gap <= far:       # also inf / NaN from huge coordinates
+            return self._fallback(Status.INVALID_TARGET, t0, full,
+                                  f"plan state {gap:.6g} m away: farther than anything reachable in Δ ({far:.3g} m "
+                                  f"with the fastest current accepted)")
         cx = cy = 0.0
         if current is not None:
             c, why = parse_vector(current, 2)
@@ -776,7 +810,7 @@ class Controller:
         if current is not None:
             c, why = parse_vector(current, 2)
             if why is None and math.hypot(c[0], c[1]) > self.MAX_CURRENT_MPS:
-                why = f"speed {math.hypot(c[0], c[1]):.3g} m/s above {self.MAX_CURRENT_MPS:g} m/s"
+                why = f"speed {math.hypot(c[0], c[1]):.9g} m/s above {self.MAX_CURRENT_MPS:g} m/s"
             if why is not None:
                 return self._fallback(Status.INVALID_CURRENT, t0, full,
                                       f"current must be 2 real finite numbers (c_x, c_y) [m/s]: {why}")

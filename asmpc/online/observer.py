@@ -25,6 +25,11 @@ mission's are ~1e-8 m between samples), and even a tiny γ > 0 removes every bou
 (more than half of the default unicycle cloud has margin 0), which costs the calm mission
 4.7 % of its realized cost. Before the first error is seen, γ̂ = 0.
 
+Outliers: an error that implies a residual drift |e| / h above ``max_mps`` (the fastest current
+the step accepts) is not a current — a position fix that jumped, a vehicle moved by hand, a
+caller that skipped decisions — and is ignored (counted in ``rejected``), so one bad sample
+cannot saturate the estimate.
+
 Only the position axes are observed; headings and body velocities are not. Pure Python +
 math: a few microseconds per update.
 """
@@ -57,6 +62,7 @@ class DriftObserver:
         self._pending = None           # (x, y, hold_s, delta_s) of the last prediction
         self._errors: list[float] = []
         self.updates = 0
+        self.rejected = 0
 
     def expect(self, x: float, y: float, hold_s: float, delta_s: float) -> None:
         """The last decision predicts the position (x, y) [m] after ``hold_s`` [s]."""
@@ -75,6 +81,9 @@ class DriftObserver:
             return
         ex, ey = x - p[0], y - p[1]
         h = p[2]
+        if not math.hypot(ex, ey) <= self.max_mps * h:       # not a current (NaN-safe)
+            self.rejected += 1
+            return
         rx, ry = self.rx + self.gain * ex / h, self.ry + self.gain * ey / h
         sp = math.hypot(rx, ry)
         if sp > self.max_mps:

@@ -27,6 +27,8 @@ def manifest_summary(tables) -> dict:
             "slice_grid": {tables.state_names[a]: {"lower": lo, "upper": hi, "points": k}
                            for a, lo, hi, k in zip(c.slice_axes, c.slice_lower, c.slice_upper, c.slice_points)},
             "selection": c.selection, "time_s": c.time_s, "path_samples": int(c.paths.shape[2]),
+            # RAS-MPC: gamma_m must not exceed the largest margin (None: the tables hold no margins)
+            "max_margin_m": None if c.margin is None else float(np.max(c.margin)),
             "size_mb": _mb(c.points, c.controls, c.cost, c.paths, c.margin),
             "default": name == tables.cloud_name}
     for name in tables.values:
@@ -98,8 +100,10 @@ def format_summary(s: dict) -> str:
         grid = "; ".join(f"{ax} {g['lower']:g}..{g['upper']:g} in {g['points']}" for ax, g in e["slice_grid"].items())
         lines.append(f"  cloud {name:<8}{'*' if e['default'] else ' '}{e['slices']} slice(s)"
                      + (f" over ({grid}), {e['selection']}" if grid else "")
-                     + f"; {e['points_per_slice']} points per slice, {e['path_samples']} path samples; "
-                       f"{e['size_mb']:.1f} MB")
+                     + f"; {e['points_per_slice']} points per slice, {e['path_samples']} path samples"
+                     + (f" at {e['time_s']:g} s" if e.get("time_s") is not None else "")
+                     + ("" if e.get("max_margin_m") is None else f", margins up to {e['max_margin_m']:.4g} m")
+                     + f"; {e['size_mb']:.1f} MB")
     for name, e in man.get("values", {}).items():
         lines.append(f"  value {name:<8}{'*' if e['default'] else ' '}{e['kind']} over ({', '.join(e['state_axes'])}) "
                      f"on grid {' x '.join(map(str, e['shape']))} (DP model {e['dp_model']}); {e['size_mb']:.1f} MB")

@@ -132,7 +132,7 @@ class MissionResult:
             "current": {"kind": self.current_kind, "estimate": self.current_estimate},
             "mode": self.mode,
             "gamma_m": _pcts(self.gamma_m, (50, 95)) if len(self.gamma_m) else None,
-            "corrections": int(self.corrections),
+            "ras_corrections": int(self.corrections),
             "observed_current_mps": None if self.observed_current is None else [float(v) for v in self.observed_current],
             "plant_parameter_scale": {k: float(v) for k, v in self.plant_parameter_scale.items()},
         }
