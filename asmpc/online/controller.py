@@ -234,7 +234,8 @@ class Controller:
         self._N = len(order)
         self._order_list = [int(v) for v in order]      # Decision.index: the artifact's order
         self._inv_order = {v: i for i, v in enumerate(self._order_list)}
-        self.last_plan = None                            # RAS: z* of the last step (world)
+        self._plan, self._plan_args = None, None         # RAS: z* of the last step (world), lazily
+        self._ras_full = None                            # RAS: the state parsed by _ras_prepare
         samples = cloud.paths.shape[2]
         self._sample_s = cloud.delta_s / (samples - 1)
         self._segment_s = cloud.delta_s / cloud.segments
@@ -561,7 +562,7 @@ class Controller:
     # ------------------------------------------------------------------ RAS corrections
     def reset(self) -> None:
         """Forget the last plan and the drift observer's estimates (a new mission)."""
-        self.last_plan = None
+        self._plan, self._plan_args = None, None
         self.current_in_use = None
         if self.observer is not None:
             self.observer.reset()
@@ -577,6 +578,7 @@ class Controller:
         position, choose γ, put the γ penalty in the cost row; returns the current to plan with
         (the caller's, or an invalid one unchanged for the step to refuse)."""
         full = parse_vector(state, self._n)[0]
+        self._ras_full = full
         obs = self.observer
         if obs is not None and full is not None:
             ix, iy = self._pose_axes[0], self._pose_axes[1]
@@ -612,19 +614,35 @@ class Controller:
                              self._delta_s)
 
     def _remember_plan(self, state, d, current):
-        """RAS: the world state at Δ of the point the step chose (z*), or None for a fallback."""
-        self.last_plan = None
+        """RAS: what z* (the world state at Δ of the point the step chose) is made of; the state
+        itself is computed on first access of :attr:`last_plan` (the "redecide" loop never
+        needs it). None for a fallback."""
+        self._plan, self._plan_args = None, None
         self._ras_expect(d)
         if d.is_fallback or d.index < 0:
             return
-        full = parse_vector(state, self._n)[0]
+        full = self._ras_full if self._ras_full is not None else parse_vector(state, self._n)[0]
         i = self._inv_order.get(int(d.index))
         if full is None or i is None:
             return
-        c = parse_vector(current, 2)[0] if current is not None else None
-        D = self._delta_s
-        self.last_plan = self._world(full, self._sample_at(i, self._n_samples),
-                                     None if not c else (c[0] * D, c[1] * D))
+        c = current if (type(current) is tuple and len(current) == 2) else \
+            (parse_vector(current, 2)[0] if current is not None else None)
+        # the blend weights (or the slice) of this step: the next step changes them
+        sel = list(zip(self._selector.weights.tolist(), self._selector.index)) if self._loaded == -1 else None
+        self._plan_args = (full, i, sel, self._slice, c)
+
+    @property
+    def last_plan(self):
+        """RAS: z*, the world state at Δ of the point the last :meth:`step` chose (the current's
+        drift over Δ included); None before a step, after a fallback or a :meth:`reset`."""
+        if self._plan is None and self._plan_args is not None:
+            full, i, sel, sl, c = self._plan_args
+            k = self._n_samples
+            sample = sl.full_paths[i, k] if sel is None else \
+                sum(w * self._slices[p].full_paths[i, k] for w, p in sel if w)
+            D = self._delta_s
+            self._plan = self._world(full, sample, None if not c else (c[0] * D, c[1] * D))
+        return self._plan
 
     def correct(self, state: PoseLike, plan_state, remaining_s: float, current=None) -> Decision:
         """RAS-MPC's feasibility-only correction (SPEC §7 step 5; ``corrections = "feasibility"``):

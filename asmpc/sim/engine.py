@@ -307,7 +307,9 @@ class Agent:
         if g is not None:
             self.gammas.append(float(g))
         if ras and not corrected:
-            plan = getattr(self.controller, "last_plan", None)
+            # z* only when corrections will steer to it (the "redecide" loop never reads it)
+            plan = getattr(self.controller, "last_plan", None) \
+                if getattr(self.controller, "corrections_per_step", 1) > 0 else None
             self.ras_plan, self.ras_k = plan, self.k
             self.ras_left = getattr(self.controller, "corrections_per_step", self.controller.n_gamma - 1) \
                 if plan is not None else 0
