@@ -1169,6 +1169,10 @@ class ScenarioConfig:
     nominal_speed_mps: float | None = None
     current: CurrentConfig | None = None
     plant: PlantConfig = PlantConfig()
+    #: [sensor]: None (the controller is told every obstacle's circle), or the forward range
+    #: sensor's settings (asmpc.sim.range_sensor.RangeSensorConfig fields, plus circle_pad_m):
+    #: the controller then sees only circles fitted to what the sensor returned
+    sensor: dict | None = None
 
 
 _CURRENT_KINDS = ("none", "constant", "gauss_markov")
@@ -1385,7 +1389,24 @@ def load_scenario_config(path, n_states: int = 3, text: str | None = None, *,
         nz.check_unknown()
     current = _current(r) if "current" in data else None
     plant = _plant(r, n_controls, model) if "plant" in data else PlantConfig()
+    sensor = _sensor(r) if "sensor" in data else None
     r.check_unknown()
     return ScenarioConfig(source, tuple(map(float, start)), tuple(map(float, target)), float(tol_p),
                           float(tol_h), float(limit), float(dt), tuple(obstacles), noise, name,
-                          waypoints=waypoints, nominal_speed_mps=nominal, current=current, plant=plant)
+                          waypoints=waypoints, nominal_speed_mps=nominal, current=current, plant=plant,
+                          sensor=sensor)
+
+
+def _sensor(r: "_Reader") -> dict:
+    """[sensor]: the forward range sensor of the simulated vehicle (asmpc/sim/range_sensor.py)."""
+    t = r.table("sensor")
+    out = {"aperture_deg": float(t.number("aperture_deg", 45.0, low=0, low_open=True, high=180.0, unit="deg")),
+           "sweep_period_s": float(t.number("sweep_period_s", 5.0, low=0, low_open=True, high=MAX_TIME_S, unit="s")),
+           "max_range_m": float(t.number("max_range_m", 20.0, low=0, low_open=True, high=MAX_WORLD_M, unit="m")),
+           "rays": int(t.number("rays", 91, integer=True, low=1, high=100_000)),
+           "noise_std_m": float(t.number("noise_std_m", 0.0, low=0, high=MAX_WORLD_M, unit="m")),
+           "dropout_p": float(t.number("dropout_p", 0.0, low=0, high=1.0)),
+           "seed": int(t.number("seed", 0, integer=True, low=0, high=2**63 - 1)),
+           "circle_pad_m": float(t.number("circle_pad_m", 0.2, low=0, high=MAX_WORLD_M, unit="m"))}
+    t.check_unknown()
+    return out

@@ -146,6 +146,10 @@ class Agent:
         self.leg_starts = [(sx, sy)] + [(w[0], w[1]) for w in self.waypoints[:-1]]
         self.nominal_speed_mps = nominal_speed_mps
         self.obstacles = [(o.x, o.y, o.radius) for o in scenario.obstacles]
+        # [sensor]: the controller sees circles fitted to the range sensor's contours only
+        self.sensor_cfg = getattr(scenario, "sensor", None)
+        self.sensed: list = []
+        self.sweeps = 0
         n = len(scenario.start)
         self.n = n
         noise = scenario.noise
@@ -183,6 +187,12 @@ class Agent:
         self.xte: list = []
         self.pred_legs: list = []
         self.gammas: list = []
+        if self.sensor_cfg is not None:
+            from asmpc.sim.range_sensor import ContourMap, RangeSensor, RangeSensorConfig
+            cfg = {k: v for k, v in self.sensor_cfg.items() if k != "circle_pad_m"}
+            self.sensor = RangeSensor(RangeSensorConfig(**cfg))
+            self.contours = ContourMap()
+            self.sensed, self.sweeps = [], 0
         self.ras_left, self.ras_plan, self.ras_k, self.ras_remaining, self.corrections = 0, None, -1, 0.0, 0
         reset = getattr(self.controller, "reset", None)
         if reset is not None:            # a controller reused across missions forgets the last one
@@ -281,6 +291,21 @@ class Agent:
             self.current_capped += 1
         return float(cx), float(cy)
 
+    def _sense(self, x) -> list:
+        """[sensor]: a sweep when one is due (from the true pose, against the true circles),
+        the contours updated, and the circles fitted to them (asmpc/online/contour_circles.py):
+        what the controller is told about obstacles."""
+        from asmpc.online.contour_circles import contour_circle
+        if self.sensor.due(self.t):
+            pose = (float(x[self.ix]), float(x[self.iy]), float(x[self.ipsi]))
+            returns = self.sensor.sweep(pose, np.asarray(self.obstacles, float).reshape(-1, 3), self.t)
+            self.sweeps += 1
+            cs = self.contours.update(returns, pose, self.t)
+            pad = float(self.sensor_cfg.get("circle_pad_m", 0.0)) + 3.0 * float(self.sensor_cfg.get("noise_std_m", 0.0))
+            circles = [contour_circle(c.points, pose, pad_m=pad) for c in cs]
+            self.sensed = [c for c in circles if c is not None]
+        return self.sensed
+
     def decide(self) -> None:
         if self.max_wall_s is not None and time.monotonic() - self.wall0 > self.max_wall_s:
             self.stop_reason = f"wall-clock limit of {self.max_wall_s:g} s reached at simulated t = {self.t:.2f} s"
@@ -290,6 +315,7 @@ class Agent:
         sample = x + self.s_std * self.rng.standard_normal(self.n)
         target = self._target(sample)      # the carrot from what the vehicle measures, like the controller
         est = self._current_estimate(x)
+        obstacles = self.obstacles if self.sensor_cfg is None else self._sense(x)
         ras = getattr(self.controller, "mode", "as") == "ras"
         corrected = False
         if ras and self.ras_left > 0 and self.ras_k == self.k and self.ras_plan is not None:
@@ -300,9 +326,9 @@ class Agent:
             self.corrections += 1
             corrected = True
         elif est is None:
-            d = self.controller.step(sample, target, self.obstacles)
+            d = self.controller.step(sample, target, obstacles)
         else:
-            d = self.controller.step(sample, target, self.obstacles, current=est)
+            d = self.controller.step(sample, target, obstacles, current=est)
         g = getattr(self.controller, "gamma_in_use_m", None) if ras else None
         if g is not None:
             self.gammas.append(float(g))
@@ -415,6 +441,7 @@ class Agent:
             lag_s=list(p.lag_s), current_kind=self.current_kind, current_estimate=self.estimate,
             mode=str(getattr(self.controller, "mode", "as")), gamma_m=np.asarray(self.gammas, float),
             corrections=self.corrections, observed_current=self._observed(),
+            sensor=None if self.sensor_cfg is None else {"sweeps": self.sweeps, "sensed_circles": list(self.sensed)},
             plant_parameter_scale=dict(getattr(p, "parameter_scale", {}) or {}))
 
     def _observed(self):

@@ -83,6 +83,7 @@ class MissionResult:
     gamma_m: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)   # γ per RAS step [m]
     corrections: int = 0                    # RAS feasibility-only corrections inside Δ
     observed_current: tuple | None = None   # the drift observer's last estimate (c_x, c_y) [m/s]
+    sensor: dict | None = None              # [sensor]: sweeps made, the circles last fitted to contours
     #: the plant's model error flown: {parameter: factor} ({} = the nominal model; asmpc.sim.plant)
     plant_parameter_scale: dict = field(default_factory=dict)
 
@@ -134,5 +135,8 @@ class MissionResult:
             "gamma_m": _pcts(self.gamma_m, (50, 95)) if len(self.gamma_m) else None,
             "ras_corrections": int(self.corrections),
             "observed_current_mps": None if self.observed_current is None else [float(v) for v in self.observed_current],
+            "sensor": None if self.sensor is None else {
+                "sweeps": int(self.sensor["sweeps"]),
+                "sensed_circles": [[float(v) for v in c] for c in self.sensor["sensed_circles"]]},
             "plant_parameter_scale": {k: float(v) for k, v in self.plant_parameter_scale.items()},
         }
