@@ -97,3 +97,15 @@ def test_mission_with_unmapped_obstacles_sees_only_the_sensor(small_tables):
     assert any(obs for obs in seen)
     plain = run_mission(Controller(tb, budget_us=1e7), model, cost, dataclasses.replace(sc, sensor=None))
     assert plain.to_json_dict()["sensor"] is None
+
+
+def test_unmapped_obstacles_example_is_flown_without_collision(default_build, default_config):
+    """examples/unmapped_obstacles.toml: the §5.6.2 mission past two circles only the sensor sees."""
+    from asmpc.config import load_scenario_config
+    from asmpc.online import Controller, load_tables
+    from asmpc.sim import run_mission
+    sc = load_scenario_config(EXAMPLES / "unmapped_obstacles.toml")
+    assert sc.sensor is not None and len(sc.obstacles) == 2
+    res = run_mission(Controller(load_tables(default_build.path)), default_config.model, default_config.cost, sc)
+    assert res.reached and res.collisions == 0 and res.min_clearance_m > 0
+    assert res.to_json_dict()["sensor"]["sweeps"] >= 3
