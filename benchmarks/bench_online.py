@@ -80,6 +80,20 @@ def bench_asmpc(tables_path, repeats):
     return out
 
 
+def random_states(tb, R, repeats, rng):
+    """(repeats, n) full states: positions in [-R, R]² [m], any heading, body velocities over
+    the cloud's slice grid (the same rows for any model)."""
+    c = tb.clouds[tb.cloud_name]
+    pose_axes, vel_axes = tb.symmetry["pose_axes"], tb.symmetry["velocity_axes"]
+    states = np.zeros((repeats, len(tb.state_names)))
+    states[:, pose_axes[0]] = rng.uniform(-R, R, repeats)
+    states[:, pose_axes[1]] = rng.uniform(-R, R, repeats)
+    states[:, pose_axes[2]] = rng.uniform(-np.pi, np.pi, repeats)
+    for j, a in enumerate(vel_axes):
+        states[:, a] = rng.uniform(c.slice_lower[j], c.slice_upper[j], repeats)
+    return states
+
+
 def bench_auv(tables_path, repeats):
     """The step of a dynamic AUV (sliced clouds): random full states over the table's range,
     velocities over the slice grid, a random current of up to 0.3 m/s, no obstacles."""
@@ -88,16 +102,8 @@ def bench_auv(tables_path, repeats):
     tb = load_tables(tables_path)
     ctl = Controller(tb)
     c = tb.clouds[tb.cloud_name]
-    pose_axes, vel_axes = tb.symmetry["pose_axes"], tb.symmetry["velocity_axes"]
-    R = 0.8 * ctl.position_range_m
     rng = np.random.default_rng(1)
-    n = len(tb.state_names)
-    states = np.zeros((repeats, n))
-    states[:, pose_axes[0]] = rng.uniform(-R, R, repeats)
-    states[:, pose_axes[1]] = rng.uniform(-R, R, repeats)
-    states[:, pose_axes[2]] = rng.uniform(-np.pi, np.pi, repeats)
-    for j, a in enumerate(vel_axes):
-        states[:, a] = rng.uniform(c.slice_lower[j], c.slice_upper[j], repeats)
+    states = random_states(tb, 0.8 * ctl.position_range_m, repeats, rng)
     ang = rng.uniform(-np.pi, np.pi, repeats)
     spd = rng.uniform(0.0, 0.3, repeats)
     currents = [(float(v * np.cos(a)), float(v * np.sin(a))) for v, a in zip(spd, ang)]
@@ -129,17 +135,8 @@ def bench_ras(tables_path, repeats):
     S1 = tb.clouds[tb.cloud_name].paths.shape[2] - 1
     ng = max(d for d in (1, 2, 3) if S1 % d == 0)          # 3, or the largest that divides the samples
     ctl = Controller(tb, mode="ras", n_gamma=ng, gamma_m="auto" if has_margin else 0.0)
-    pose_axes, vel_axes = tb.symmetry["pose_axes"], tb.symmetry["velocity_axes"]
-    c = tb.clouds[tb.cloud_name]
-    rng = np.random.default_rng(2)
-    n = len(tb.state_names)
-    R = 0.8 * ctl.position_range_m if vel_axes else 5.0
-    states = np.zeros((repeats, n))
-    states[:, pose_axes[0]] = rng.uniform(-R, R, repeats)
-    states[:, pose_axes[1]] = rng.uniform(-R, R, repeats)
-    states[:, pose_axes[2]] = rng.uniform(-np.pi, np.pi, repeats)
-    for j, a in enumerate(vel_axes):
-        states[:, a] = rng.uniform(c.slice_lower[j], c.slice_upper[j], repeats)
+    vel_axes = tb.symmetry["velocity_axes"]
+    states = random_states(tb, 0.8 * ctl.position_range_m if vel_axes else 5.0, repeats, np.random.default_rng(2))
     sts = [tuple(float(x) for x in s) for s in states]
     target = (0.0, 0.0, 0.0) if vel_axes else (6.0, 4.0, np.pi)
     D = tb.delta_s

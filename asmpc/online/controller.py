@@ -535,7 +535,7 @@ class Controller:
         near, clamped = self._selector.select(v)
         self._near = near
         self._use(self._slices[near])
-        if self._ras:
+        if self._gpen is not None:
             self._loaded = None      # the γ penalty is added to the cost row below: reload it
         if self._blend:
             cell = self._selector.cell
@@ -597,9 +597,9 @@ class Controller:
             if g != self._gpen_gamma:
                 self._gpen = self._v_max * (self._margin_min < g)
                 self._gpen_gamma = g
-            if not self._multi:                      # one slice: its cost row plus the penalty
-                np.add(self._gcost[0], self._gpen, out=self._full_cost)
-                self._parts_loaded = None
+                if not self._multi:                  # one slice: its cost row plus the penalty, once per γ
+                    np.add(self._gcost[0], self._gpen, out=self._full_cost)
+                    self._parts_loaded = None
         return current
 
     def _ras_expect(self, d):

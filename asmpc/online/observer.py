@@ -84,12 +84,7 @@ class DriftObserver:
         if not math.hypot(ex, ey) <= self.max_mps * h:       # not a current (NaN-safe)
             self.rejected += 1
             return
-        rx, ry = self.rx + self.gain * ex / h, self.ry + self.gain * ey / h
-        sp = math.hypot(rx, ry)
-        if sp > self.max_mps:
-            k = self.max_mps / sp * (1.0 - 1e-12)
-            rx, ry = rx * k, ry * k
-        self.rx, self.ry = rx, ry
+        self.rx, self.ry = _capped(self.rx + self.gain * ex / h, self.ry + self.gain * ey / h, self.max_mps)
         self._errors.append(math.hypot(ex, ey) * p[3] / h)
         if len(self._errors) > self.window:
             del self._errors[0]
@@ -99,12 +94,7 @@ class DriftObserver:
         """The current to plan with: the caller's estimate (or none) plus the residual drift,
         capped at ``max_mps``."""
         cx, cy = (0.0, 0.0) if caller is None else (float(caller[0]), float(caller[1]))
-        cx, cy = cx + self.rx, cy + self.ry
-        sp = math.hypot(cx, cy)
-        if sp > self.max_mps:
-            k = self.max_mps / sp * (1.0 - 1e-12)
-            cx, cy = cx * k, cy * k
-        return cx, cy
+        return _capped(cx + self.rx, cy + self.ry, self.max_mps)
 
     def gamma_m(self) -> float:
         """γ̂ [m]: the 90th percentile (nearest rank) of the recent off-plan distances per Δ."""
@@ -113,3 +103,12 @@ class DriftObserver:
         e = sorted(self._errors)
         q = e[min(len(e) - 1, int(math.ceil(0.9 * len(e))) - 1)]
         return 0.0 if q < self.deadband_m else min(q, self.gamma_cap_m)
+
+
+def _capped(x: float, y: float, cap: float) -> tuple[float, float]:
+    """(x, y) scaled to a speed just below ``cap`` [m/s] when faster (the step refuses > cap)."""
+    sp = math.hypot(x, y)
+    if sp > cap:
+        k = cap / sp * (1.0 - 1e-12)
+        return x * k, y * k
+    return x, y
