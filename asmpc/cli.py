@@ -398,9 +398,16 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
         if out["mode"] == "ras":
             click.echo(f"  mode ras: {_ras_text(rm['ras'])}" + (f"; γ used m {_gamma_text(out.get('gamma_m'))}"
                                                                   if out.get("gamma_m") else ""))
+        if out.get("final_mode"):
+            hy = out["hybrid"]
+            click.echo(f"  hybrid: final mode {out['final_mode']}; safety distance {out['safety_distance_m']:g} m; "
+                       f"supervisor {' -> '.join(hy['places']['supervisor'])}; {len(hy['sweeps'])} sweeps, "
+                       f"{len(hy['crossovers'])} crossover choice(s); sweep µs p99 {_fmt(hy['sweep_us']['p99'], '.0f')}, "
+                       f"automata µs p99 {_fmt(hy['hybrid_us']['p99'], '.0f')}")
         click.echo(f"  tables {tables_path} ({tables.sha256[:12]}…)")
     if out["stop_reason"]:
-        click.echo(f"stopped: {out['stop_reason']} (--max-wall-s)", err=True)
+        why = "" if out.get("final_mode") else " (--max-wall-s)"
+        click.echo(f"stopped: {out['stop_reason']}{why}", err=True)
     sys.exit(0 if res.reached and not res.collisions else 1)     # as a campaign counts a run
 
 

@@ -1173,6 +1173,9 @@ class ScenarioConfig:
     #: sensor's settings (asmpc.sim.range_sensor.RangeSensorConfig fields, plus circle_pad_m):
     #: the controller then sees only circles fitted to what the sensor returned
     sensor: dict | None = None
+    #: [mission] area_m: the operating area (x_min, x_max, y_min, y_max) [m], or None. Crossover
+    #: points outside it are not used (docs/hybrid.md); the vehicle itself is not confined to it
+    area: tuple | None = None
 
 
 _CURRENT_KINDS = ("none", "constant", "gauss_markov")
@@ -1359,6 +1362,17 @@ def load_scenario_config(path, n_states: int = 3, text: str | None = None, *,
     if nominal is not None:
         nominal = float(s.number("nominal_speed_mps", low=0, low_open=True, high=100.0, unit="m/s"))
     limit = s.number("time_limit_s", low=0, low_open=True, high=MAX_TIME_S, unit="s")
+    area = None
+    if "area_m" in s.data:          # the operating area: crossover points must lie in it (docs/hybrid.md)
+        area = tuple(map(float, s.vector("area_m", 4, low=-MAX_WORLD_M, high=MAX_WORLD_M,
+                                         what="the operating area [x_min, x_max, y_min, y_max] in metres")))
+        if not (area[0] < area[1] and area[2] < area[3]):
+            raise s.error("area_m", list(area), "x_min < x_max and y_min < y_max")
+        pts = [("start", start[0], start[1])] + ([(f"waypoints[{i}]", w.x, w.y) for i, w in enumerate(waypoints)]
+                                                 if waypoints else [("target", target[0], target[1])])
+        for what, x, y in pts:
+            if not (area[0] <= x <= area[1] and area[2] <= y <= area[3]):
+                raise s.error("area_m", list(area), f"an area that contains the {what} ({x:g}, {y:g})")
     dt = s.number("sim_dt_s", 0.01, low=1e-5, high=10.0, unit="s")
     if segment_s is not None and dt > segment_s * (1 + 1e-9):
         raise s.error("sim_dt_s", dt, f"a plant step <= one control segment of the vehicle config "
@@ -1380,6 +1394,15 @@ def load_scenario_config(path, n_states: int = 3, text: str | None = None, *,
         rad = orr.number("radius", low=0, low_open=True, high=MAX_WORLD_M, unit="m")
         orr.check_unknown()
         obstacles.append(Obstacle(float(cxy[0]), float(cxy[1]), float(rad)))
+    pair = _overlapping(obstacles)
+    if pair is not None:
+        i, j, d = pair
+        a, b = obstacles[i], obstacles[j]
+        raise ConfigError(source, f"obstacles[{j}]", f"center = [{b.x:g}, {b.y:g}], radius = {b.radius:g}",
+                          f"an obstacle apart from obstacles[{i}] (center [{a.x:g}, {a.y:g}], radius {a.radius:g}): "
+                          f"their centres are {d:.3g} m apart, less than the sum of the radii "
+                          f"{a.radius + b.radius:.3g} m (overlapping obstacles are one obstacle: give it as one "
+                          f"circle that covers both; the obstacle manager takes obstacles as convex and apart)")
     noise = None
     if "noise" in data:
         nz = r.table("noise")
@@ -1394,7 +1417,27 @@ def load_scenario_config(path, n_states: int = 3, text: str | None = None, *,
     return ScenarioConfig(source, tuple(map(float, start)), tuple(map(float, target)), float(tol_p),
                           float(tol_h), float(limit), float(dt), tuple(obstacles), noise, name,
                           waypoints=waypoints, nominal_speed_mps=nominal, current=current, plant=plant,
-                          sensor=sensor)
+                          sensor=sensor, area=area)
+
+
+def _overlapping(obstacles) -> tuple | None:
+    """The first pair (i, j, distance) of obstacles whose discs overlap (centre distance below
+    the sum of the radii; touching is allowed), or None. A sweep over x sorted by the left edge:
+    O(n log n + overlapping candidates)."""
+    order = sorted(range(len(obstacles)), key=lambda k: obstacles[k].x - obstacles[k].radius)
+    active: list = []
+    for k in order:
+        o = obstacles[k]
+        left = o.x - o.radius
+        active = [a for a in active if obstacles[a].x + obstacles[a].radius > left]
+        for a in active:
+            p = obstacles[a]
+            d = math.hypot(o.x - p.x, o.y - p.y)
+            if d < o.radius + p.radius:
+                i, j = min(a, k), max(a, k)
+                return i, j, d
+        active.append(k)
+    return None
 
 
 def _sensor(r: "_Reader") -> dict:
@@ -1407,6 +1450,13 @@ def _sensor(r: "_Reader") -> dict:
            "noise_std_m": float(t.number("noise_std_m", 0.0, low=0, high=MAX_WORLD_M, unit="m")),
            "dropout_p": float(t.number("dropout_p", 0.0, low=0, high=1.0)),
            "seed": int(t.number("seed", 0, integer=True, low=0, high=2**63 - 1)),
-           "circle_pad_m": float(t.number("circle_pad_m", 0.2, low=0, high=MAX_WORLD_M, unit="m"))}
+           "circle_pad_m": float(t.number("circle_pad_m", 0.2, low=0, high=MAX_WORLD_M, unit="m")),
+           # the hybrid architecture (asmpc/sim/hybrid.py, docs/hybrid.md)
+           "hybrid": bool(t.boolean("hybrid", True)),
+           "safety_distance_m": None if t.get("safety_distance_m", None) is None else
+           float(t.number("safety_distance_m", low=0, high=MAX_WORLD_M, unit="m")),
+           "link_m": None if t.get("link_m", None) is None else
+           float(t.number("link_m", low=0, low_open=True, high=MAX_WORLD_M, unit="m")),
+           "contour_resolution_m": float(t.number("contour_resolution_m", 0.1, low=0.001, high=100.0, unit="m"))}
     t.check_unknown()
     return out

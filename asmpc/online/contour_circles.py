@@ -29,14 +29,20 @@ def fit_circle(points) -> tuple[float, float, float] | None:
     p = np.asarray(points, float).reshape(-1, 2)
     if len(p) < 3 or not np.all(np.isfinite(p)):
         return None
-    m = p.mean(axis=0)
-    q = p - m                                     # centred: better conditioned
-    A = np.column_stack([q[:, 0], q[:, 1], np.ones(len(q))])
-    b = -(q[:, 0] ** 2 + q[:, 1] ** 2)
-    sol, _res, rank, sv = np.linalg.lstsq(A, b, rcond=None)
-    if rank < 3 or sv[-1] <= 1e-9 * sv[0]:
+    x, y = p[:, 0], p[:, 1]
+    mx, my = float(x.mean()), float(y.mean())
+    u, v = x - mx, y - my                         # centred: the normal equations decouple F
+    z = u * u + v * v
+    suu, suv, svv = float(u @ u), float(u @ v), float(v @ v)
+    suz, svz = float(u @ z), float(v @ z)
+    det = suu * svv - suv * suv
+    if not det > 1e-12 * (suu + svv) ** 2:        # (nearly) collinear: no circle
         return None
-    D, E, F = sol
+    # [suu suv; suv svv] [D E]' = -[suz svz]', F = -mean(z)
+    D = -(svv * suz - suv * svz) / det
+    E = -(suu * svz - suv * suz) / det
+    F = -float(z.mean())
+    m = (mx, my)
     cx, cy = -D / 2.0, -E / 2.0
     r2 = cx * cx + cy * cy - F
     if not (r2 > 0 and math.isfinite(r2)):
@@ -79,3 +85,49 @@ def contour_circle(points, viewpoint, *, min_span_m: float = 0.2, max_radius_m: 
     reach = float(np.max(np.hypot(p[:, 0] - cx, p[:, 1] - cy)))
     r = max(r, reach) + float(pad_m)
     return float(cx), float(cy), float(r)
+
+
+#: the spacing of the circles that mask a contour polyline [m] (:func:`polyline_chain`)
+CHAIN_SPACING_M = 0.8
+#: at most this many chain circles per contour (a longer polyline is resampled more coarsely,
+#: its circles grown to stay a solid wall)
+MAX_CHAIN_CIRCLES = 200
+
+
+def polyline_chain(points, pad_m: float = 0.0, spacing_m: float = CHAIN_SPACING_M) -> np.ndarray:
+    """Circles (k, 3) [m] whose union covers the polyline ``points`` (m, 2) grown by ``pad_m``:
+    centres every ``spacing_m`` along it (its vertices in order), radius spacing/2 + pad, so
+    the chain is a solid wall even when the step's margin is relaxed to 0. A polyline longer
+    than MAX_CHAIN_CIRCLES spacings is resampled coarser (radius grown with the spacing). One
+    point gives one circle of radius pad (at least a hair). Non-finite vertices are dropped."""
+    p = np.asarray(points, float).reshape(-1, 2)
+    p = p[np.all(np.isfinite(p), axis=1)]
+    if len(p) == 0:
+        return np.zeros((0, 3))
+    if len(p) == 1:
+        return np.array([[p[0, 0], p[0, 1], max(float(pad_m), 1e-3)]])
+    seg = np.hypot(*(p[1:] - p[:-1]).T)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    length = float(s[-1])
+    h = max(float(spacing_m), length / MAX_CHAIN_CIRCLES)
+    k = max(2, int(math.ceil(length / h)) + 1)
+    at = np.linspace(0.0, length, k)
+    x, y = np.interp(at, s, p[:, 0]), np.interp(at, s, p[:, 1])
+    r = (length / (k - 1)) / 2.0 + float(pad_m)
+    return np.column_stack([x, y, np.full(k, max(r, 1e-3))])
+
+
+def arc_residual(points, circle) -> float:
+    """The rms radial residual [m] of ``points`` (k, 2) about ``circle`` (cx, cy, r)."""
+    p = np.asarray(points, float).reshape(-1, 2)
+    d = np.hypot(p[:, 0] - circle[0], p[:, 1] - circle[1]) - circle[2]
+    return float(np.sqrt(np.mean(d * d))) if len(d) else math.inf
+
+
+def enclosing_circle(points) -> tuple[float, float, float]:
+    """A circle (cx, cy, r) [m] containing every point of ``points`` (m >= 1, finite): centred
+    at their centroid, radius the largest distance to it. Cheap (a few numpy calls): the step
+    uses it for a contour's detour cost, where the exact shape matters less than the time."""
+    p = np.asarray(points, float).reshape(-1, 2)
+    c = p.mean(axis=0)
+    return float(c[0]), float(c[1]), float(np.sqrt(((p - c) ** 2).sum(axis=1).max()))

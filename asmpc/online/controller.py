@@ -31,7 +31,9 @@ from asmpc.numerics.simplex import SimplexInterpolator
 from asmpc.online.cloud_values import CloudValues, HaloTable
 from asmpc.online.decision import Decision, Status
 from asmpc.online.frames import GridBounds, as_pose, relative_pose, wrap as _wrap
-from asmpc.online.inputs import local_obstacles, parse_obstacles, parse_pose, parse_vector, path_clearance
+from asmpc.online.contour_circles import enclosing_circle, polyline_chain
+from asmpc.online.inputs import (local_obstacles, parse_contours, parse_obstacles, parse_pose, parse_vector,
+                                 path_clearance)
 from asmpc.online.slices import SliceSelector, cloud_view, cloud_view_margin, slice_stack, symmetry_of, value_view
 from asmpc.online.tables import Tables
 from asmpc.online.clock import work_ns
@@ -772,13 +774,18 @@ class Controller:
                         f"{remaining_s - h:.3g} s", duration_s=dur)
 
     # ------------------------------------------------------------------ the step
-    def step(self, state: PoseLike, target: PoseLike, obstacles: ObstaclesLike = (), current=None) -> Decision:
+    def step(self, state: PoseLike, target: PoseLike, obstacles: ObstaclesLike = (), current=None,
+             contours=None) -> Decision:
         """One AS-MPC decision for the full ``state`` (n values: x, y, ψ and the model's body
         velocities) towards ``target`` = (x, y, ψ) [m, rad].
 
         ``obstacles``: None or any iterable of circles (x, y, radius) [m] in the world frame,
         known now. ``current``: None or the current estimate (c_x, c_y) in the world frame
-        [m/s], |c| <= ``MAX_CURRENT_MPS``. What is accepted is defined in
+        [m/s], |c| <= ``MAX_CURRENT_MPS``. ``contours``: None or an iterable of obstacle
+        contours, each a polyline of (x, y) [m] (world): a contour is masked as a solid chain of
+        circles along it (:func:`~asmpc.online.contour_circles.polyline_chain`), and its detour
+        cost goes around a circle that contains it
+        (:func:`~asmpc.online.contour_circles.enclosing_circle`). What is accepted is defined in
         :mod:`asmpc.online.inputs`; anything else gets INVALID_STATE / INVALID_TARGET /
         INVALID_OBSTACLES / INVALID_CURRENT. Never raises (an Exception inside gives
         INTERNAL_ERROR; KeyboardInterrupt / SystemExit pass through).
@@ -787,7 +794,7 @@ class Controller:
         try:
             if self._ras or self.observer is not None:
                 current = self._ras_prepare(state, current)
-            d = self._step(t0, state, target, obstacles, current)
+            d = self._step(t0, state, target, obstacles, current, contours)
             if self._ras:
                 self._remember_plan(state, d, current)
             elif self.observer is not None:
@@ -809,7 +816,7 @@ class Controller:
                                 Status.INTERNAL_ERROR, (time.perf_counter_ns() - t0) / 1e3, 0,
                                 "internal error; the fallback could not be built either")
 
-    def _step(self, t0, state, target, obstacles, current):
+    def _step(self, t0, state, target, obstacles, current, contours=None):
         # the CPU clock is read only when something may be cut (obstacles, entries, a tight
         # budget): the obstacle-free step far from the target never needs it
         c0 = None if obstacles is None or (type(obstacles) in (list, tuple) and not obstacles) else work_ns()
@@ -841,6 +848,18 @@ class Controller:
             return self._fallback(Status.INVALID_OBSTACLES, t0, full,
                                   f"obstacles must be an iterable of (x, y, radius >= 0) triples of real "
                                   f"finite numbers: {why}")
+        detour_src = None                          # None: the detours go around the masked circles
+        if contours is not None:
+            polys, why = parse_contours(contours)
+            if why is not None:
+                return self._fallback(Status.INVALID_OBSTACLES, t0, full,
+                                      f"contours must be an iterable of polylines of (x, y) points of real "
+                                      f"finite numbers: {why}")
+            if polys is not None:
+                chains = np.vstack([polyline_chain(p) for p in polys])
+                encl = np.array([enclosing_circle(p) for p in polys], dtype=float).reshape(-1, 3)
+                detour_src = encl if obs is None else np.vstack([obs, encl])
+                obs = chains if obs is None else np.vstack([obs, chains])
         notes = self._select(full) if self._multi else ""
         if self._multi and self._gpen is not None:
             self._full_cost += self._gpen              # RAS: the γ-shrunk set (after the slice choice)
@@ -856,6 +875,8 @@ class Controller:
                                       escape_from=near)
         budget_ns = self.budget_us * 1e3
         online = obs                               # obstacles known on line (not compiled into V)
+        if detour_src is not None:                 # contours: one detour circle each, not their chains
+            online, _ = local_obstacles(s, detour_src, self._reach + self.obstacle_margin_m + 1.0)
         if self.tables.compiled_obstacles:
             # compiled obstacles move with the target; paths through them are masked too
             world = np.asarray(self.compiled_obstacles_world(t), float).reshape(-1, 3)

@@ -225,6 +225,32 @@ def parse_obstacles(obstacles):
         return None, f"unreadable ({_kind(exc)}: {_short(exc)})"
 
 
+def parse_contours(contours, max_vertices: int = 100_000):
+    """``contours`` (None, or an iterable of polylines, each an iterable of (x, y) [m]) as a list
+    of float64 (m, 2) arrays (None when there are none): ``(list_or_None, None)``, or ``(None,
+    reason)``. Every vertex must be finite and within FAR_M of the origin; at most
+    ``max_vertices`` in all. Never raises."""
+    if contours is None:
+        return None, None
+    try:
+        out, total = [], 0
+        for i, c in enumerate(contours):
+            a = np.asarray(c, dtype=np.float64)
+            if a.ndim != 2 or a.shape[1] != 2 or len(a) == 0:
+                return None, f"contour {i}: expected a non-empty sequence of (x, y) points, got shape {a.shape}"
+            if not np.all(np.isfinite(a)):
+                return None, f"contour {i}: a vertex is not finite"
+            if np.abs(a).max() > FAR_M:
+                return None, f"contour {i}: a vertex beyond {FAR_M:g} m (a contour is what a sensor saw nearby)"
+            total += len(a)
+            if total > max_vertices:
+                return None, f"more than {max_vertices} contour vertices"
+            out.append(a)
+        return (out or None), None
+    except Exception as exc:        # ragged input, an iterator that raises, ...
+        return None, f"unreadable ({_kind(exc)}: {_short(exc)})"
+
+
 def _short(exc) -> str:
     try:
         return str(exc)[:120]

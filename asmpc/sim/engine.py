@@ -148,6 +148,10 @@ class Agent:
         self.obstacles = [(o.x, o.y, o.radius) for o in scenario.obstacles]
         # [sensor]: the controller sees circles fitted to the range sensor's contours only
         self.sensor_cfg = getattr(scenario, "sensor", None)
+        # [sensor] with hybrid (the default): the automata of thesis Ch. 6 run too (asmpc/sim/hybrid.py)
+        self.use_hybrid = self.sensor_cfg is not None and bool(self.sensor_cfg.get("hybrid", True))
+        self.hybrid = None
+        self.polylines: list = []
         self.sensed: list = []
         self.sweeps = 0
         n = len(scenario.start)
@@ -187,9 +191,18 @@ class Agent:
         self.xte: list = []
         self.pred_legs: list = []
         self.gammas: list = []
-        if self.sensor_cfg is not None:
+        self.hybrid = None
+        if self.use_hybrid:
+            from asmpc.sim.hybrid import HybridRun
+            self.hybrid = HybridRun(self.sensor_cfg, delta_s=float(self.controller.tables.delta_s),
+                                    margin_m=float(getattr(self.controller, "obstacle_margin_m", 0.5)),
+                                    time_limit_s=float(sc.time_limit_s),
+                                    cost_per_m=float(getattr(self.controller, "cost_per_m", 1.0) or 1.0),
+                                    area=getattr(sc, "area", None))
+        elif self.sensor_cfg is not None:
+            from asmpc.sim.hybrid import HYBRID_KEYS
             from asmpc.sim.range_sensor import ContourMap, RangeSensor, RangeSensorConfig
-            cfg = {k: v for k, v in self.sensor_cfg.items() if k != "circle_pad_m"}
+            cfg = {k: v for k, v in self.sensor_cfg.items() if k not in HYBRID_KEYS}
             self.sensor = RangeSensor(RangeSensorConfig(**cfg))
             self.contours = ContourMap()
             self.sensed, self.sweeps = [], 0
@@ -258,11 +271,11 @@ class Agent:
         return not self.queue
 
     # -- decisions ------------------------------------------------------------------------------
-    def _target(self, x):
-        w = self.waypoints[self.k]
+    def _target(self, x, w=None, leg_start=None):
+        w = self.waypoints[self.k] if w is None else w
         if self.range_m is not None and self.range_m > 0 and \
                 math.hypot(w[0] - float(x[self.ix]), w[1] - float(x[self.iy])) > self.range_m:
-            ax, ay = self.leg_starts[self.k]
+            ax, ay = self.leg_starts[self.k] if leg_start is None else leg_start
             c = carrot_point(float(x[self.ix]), float(x[self.iy]), ax, ay, w[0], w[1], float(self.carrot_m))
             if c is not None:
                 self.carrot_steps += 1
@@ -306,6 +319,26 @@ class Agent:
             self.sensed = [c for c in circles if c is not None]
         return self.sensed
 
+    def _hybrid_decide(self, x, sample):
+        """The hybrid architecture's decision inputs (asmpc/sim/hybrid.py): sweep, automata,
+        the target (the mission's, or the crossover point in Collision Avoidance) and the
+        fitted circles."""
+        w = self.waypoints[self.k]
+        pose = (float(x[self.ix]), float(x[self.iy]), float(x[self.ipsi]))
+        ctl = self.controller
+        goal = (w[0], w[1], w[2])
+
+        def value_at(px, py, psi):
+            s = np.array(sample, float)
+            s[self.ix], s[self.iy], s[self.ipsi] = px, py, psi
+            return ctl.value(s, goal)
+        aim, circles, self.polylines = self.hybrid.decide(self.t, pose, goal, self.obstacles, value_at)
+        self.sensed = circles
+        if aim is goal or tuple(aim) == goal:
+            return self._target(sample), circles
+        # the crossover point: a waypoint of its own (a carrot on the way to it when far)
+        return self._target(sample, (aim[0], aim[1], aim[2]), (float(sample[self.ix]), float(sample[self.iy]))), circles
+
     def decide(self) -> None:
         if self.max_wall_s is not None and time.monotonic() - self.wall0 > self.max_wall_s:
             self.stop_reason = f"wall-clock limit of {self.max_wall_s:g} s reached at simulated t = {self.t:.2f} s"
@@ -315,7 +348,14 @@ class Agent:
         sample = x + self.s_std * self.rng.standard_normal(self.n)
         target = self._target(sample)      # the carrot from what the vehicle measures, like the controller
         est = self._current_estimate(x)
-        obstacles = self.obstacles if self.sensor_cfg is None else self._sense(x)
+        if self.hybrid is not None:
+            target, obstacles = self._hybrid_decide(x, sample)
+            if self.hybrid.finished:               # Mission Aborted: the run stops here
+                self.stop_reason = f"hybrid automaton: {self.hybrid.final_mode} at t = {self.t:.2f} s"
+                self.done = True
+                return
+        else:
+            obstacles = self.obstacles if self.sensor_cfg is None else self._sense(x)
         ras = getattr(self.controller, "mode", "as") == "ras"
         corrected = False
         if ras and self.ras_left > 0 and self.ras_k == self.k and self.ras_plan is not None:
@@ -325,10 +365,11 @@ class Agent:
             self.ras_remaining -= d.hold_s
             self.corrections += 1
             corrected = True
-        elif est is None:
-            d = self.controller.step(sample, target, obstacles)
         else:
-            d = self.controller.step(sample, target, obstacles, current=est)
+            kw = {} if est is None else {"current": est}
+            if self.hybrid is not None and self.polylines:
+                kw["contours"] = self.polylines      # contours that are no circle: masked as chains
+            d = self.controller.step(sample, target, obstacles, **kw)
         g = getattr(self.controller, "gamma_in_use_m", None) if ras else None
         if g is not None:
             self.gammas.append(float(g))
@@ -340,6 +381,8 @@ class Agent:
             self.ras_left = getattr(self.controller, "corrections_per_step", self.controller.n_gamma - 1) \
                 if plan is not None else 0
             self.ras_remaining = self.controller.tables.delta_s - d.hold_s
+        if self.hybrid is not None:
+            self.hybrid.decided(d.status.value)
         self.steps += 1
         self.step_us.append(d.elapsed_us)
         self.statuses[d.status.value] = self.statuses.get(d.status.value, 0) + 1
@@ -402,6 +445,16 @@ class Agent:
             self.clearance = min(self.clearance, dd - r)
             inside = inside or dd < r
         self.collisions += int(inside and not self.inside)
+        if self.hybrid is not None:
+            self.hybrid.sense(self.t, (px, py, float(x[self.ipsi])), self.obstacles)
+            if self.hybrid.finished:               # aborted on what the sensor showed: stop here
+                self.stop_reason = f"hybrid automaton: {self.hybrid.final_mode} at t = {self.t:.2f} s"
+                self.done = True
+        if inside and not self.inside and self.hybrid is not None:
+            self.hybrid.collided(self.t)           # Failed Mission: the run stops
+            if self.hybrid.finished:
+                self.stop_reason = f"hybrid automaton: {self.hybrid.final_mode} at t = {self.t:.2f} s"
+                self.done = True
         self.inside = inside
         self._check_waypoints()
         rows["waypoint"].append(min(self.k, len(self.waypoints) - 1))
@@ -415,6 +468,12 @@ class Agent:
 
     # -- result ---------------------------------------------------------------------------------
     def result(self) -> MissionResult:
+        if self.hybrid is not None and not getattr(self, "_hybrid_done", False):
+            self._hybrid_done = True
+            if not self.hybrid.finished:
+                self.hybrid.finish(self.t, self.k >= len(self.waypoints), self.collisions > 0)
+            else:
+                self.hybrid.system.end(self.hybrid.ctx, self.t)
         k = min(self.k, len(self.waypoints) - 1)
         pe, he = self._errors(k)
         us = np.asarray(self.step_us, float)
@@ -441,7 +500,10 @@ class Agent:
             lag_s=list(p.lag_s), current_kind=self.current_kind, current_estimate=self.estimate,
             mode=str(getattr(self.controller, "mode", "as")), gamma_m=np.asarray(self.gammas, float),
             corrections=self.corrections, observed_current=self._observed(),
-            sensor=None if self.sensor_cfg is None else {"sweeps": self.sweeps, "sensed_circles": list(self.sensed)},
+            sensor=None if self.sensor_cfg is None else {
+                "sweeps": self.hybrid.manager.sweeps if self.hybrid is not None else self.sweeps,
+                "sensed_circles": list(self.sensed)},
+            hybrid=None if self.hybrid is None else self.hybrid.summary(),
             plant_parameter_scale=dict(getattr(p, "parameter_scale", {}) or {}))
 
     def _observed(self):

@@ -10,11 +10,9 @@ distance is at most ``max_range_m``; the returned range carries Gaussian noise o
 and dropouts come from the sensor's own seeded ``numpy.random.Generator``, which draws the
 same numbers per sweep whatever is hit, so a seed fixes the whole sequence.
 
-:class:`ContourMap`: accumulates the returns of successive sweeps (world frame, thinned on
-a grid of ``resolution_m``), clusters them by single linkage (points closer than
-``link_m`` belong to one obstacle), and gives per cluster a polyline ordered by bearing as
-seen from a viewpoint, and its extreme points — rightmost and leftmost seen from there —
-the crossover candidates (SPEC §8: "crossover points = extreme points of each contour").
+:class:`~asmpc.online.contours.ContourMap` (the contours built from the returns, on line) and
+:class:`~asmpc.online.contours.RangeReturn` live in :mod:`asmpc.online.contours`; they are
+re-exported here.
 
 Angles in radians, counter-clockwise positive (left of the vehicle is a positive bearing);
 lengths in metres; numpy only.
@@ -24,19 +22,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Iterable, NamedTuple, Optional
+from typing import Optional
 
 import numpy as np
 
-
-class RangeReturn(NamedTuple):
-    """One beam's hit: bearing in the body frame [rad], measured range [m], the world point
-    (x, y) [m] at that range along the beam, and the sweep's time [s]."""
-
-    bearing_rad: float
-    range_m: float
-    point: tuple
-    t_s: float
+from asmpc.online.contours import Contour, ContourMap, RangeReturn  # noqa: F401  (re-exported)
 
 
 @dataclass(frozen=True)
@@ -150,163 +140,3 @@ class RangeSensor:
             out.append(RangeReturn(float(self.bearings[i]), rng, (x + rng * math.cos(a), y + rng * math.sin(a)),
                                    float(t)))
         return out
-
-
-class Contour(NamedTuple):
-    """One cluster of returns: ``points`` (m, 2) world [m] ordered by increasing bearing seen
-    from the viewpoint (right to left), its ``right`` and ``left`` extreme points (the first
-    and last of them), ``centroid`` and the bearings [rad, world frame] of right and left."""
-
-    points: np.ndarray
-    right: tuple
-    left: tuple
-    centroid: tuple
-    bearing_right: float
-    bearing_left: float
-
-
-def _wrap(a):
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
-
-
-class ContourMap:
-    """Obstacle contours accumulated from range returns (see the module docstring).
-
-    ``link_m``: returns closer than this belong to the same obstacle [m] (choose it above
-    the spacing of neighbouring beams at the ranges of interest, below the gap between
-    obstacles); ``resolution_m``: returns are thinned to one per grid cell of this size,
-    the latest kept [m]; ``fixed_tol_m``: extreme points that moved less than this count as
-    fixed (:meth:`fixed_s`)."""
-
-    def __init__(self, link_m: float = 1.0, resolution_m: float = 0.1, fixed_tol_m: float = 0.5):
-        for name, v in (("link_m", link_m), ("resolution_m", resolution_m), ("fixed_tol_m", fixed_tol_m)):
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"contour map: {name} = {v!r}: expected a finite number > 0 [m]")
-        self.link_m, self.resolution_m, self.fixed_tol_m = float(link_m), float(resolution_m), float(fixed_tol_m)
-        self._cells: dict = {}                 # grid cell -> (x, y), insertion-ordered
-        self._extremes: Optional[list] = None  # extremes at the last update
-        self._fixed_since: Optional[float] = None
-        self.updates = 0
-
-    def __len__(self) -> int:
-        return len(self._cells)
-
-    @property
-    def points(self) -> np.ndarray:
-        """All kept points (n, 2) [m], in insertion order."""
-        if not self._cells:
-            return np.zeros((0, 2))
-        return np.array(list(self._cells.values()), dtype=float)
-
-    def add(self, returns: Iterable[RangeReturn]) -> int:
-        """Add returns (their world points); returns how many were given."""
-        n = 0
-        res = self.resolution_m
-        for r in returns:
-            px, py = float(r.point[0]), float(r.point[1])
-            if not (math.isfinite(px) and math.isfinite(py)):
-                continue
-            key = (math.floor(px / res), math.floor(py / res))
-            self._cells.pop(key, None)         # latest wins, and moves to the end
-            self._cells[key] = (px, py)
-            n += 1
-        return n
-
-    def update(self, returns: Iterable[RangeReturn], viewpoint, t: float) -> list:
-        """Add one sweep's returns, recompute the contours seen from ``viewpoint`` (x, y[, ψ])
-        and the time their extreme points have stayed fixed; returns the contours."""
-        self.add(returns)
-        self.updates += 1
-        cs = self.contours(viewpoint)
-        ext = [(c.right, c.left) for c in cs]
-        if self._extremes is None or not self._same(self._extremes, ext):
-            self._fixed_since = float(t)
-        self._extremes = ext
-        return cs
-
-    def fixed_s(self, t: float) -> float:
-        """How long [s] the number of contours and their extreme points have stayed fixed
-        (within ``fixed_tol_m``) over the updates, at time ``t``; 0 before any update or
-        while there is no contour."""
-        if self._fixed_since is None or not self._extremes:
-            return 0.0
-        return max(0.0, float(t) - self._fixed_since)
-
-    def _same(self, a: list, b: list) -> bool:
-        if len(a) != len(b):
-            return False
-        tol2 = self.fixed_tol_m ** 2
-        for (ra, la), (rb, lb) in zip(a, b):
-            for p, q in ((ra, rb), (la, lb)):
-                if (p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2 > tol2:
-                    return False
-        return True
-
-    def clusters(self) -> list:
-        """The point clusters (list of (m, 2) arrays), single linkage at ``link_m``, each in
-        insertion order; clusters ordered by their first point's insertion."""
-        pts = self.points
-        n = len(pts)
-        if n == 0:
-            return []
-        parent = list(range(n))
-
-        def find(i):
-            while parent[i] != i:
-                parent[i] = parent[parent[i]]
-                i = parent[i]
-            return i
-
-        link = self.link_m
-        cell = np.floor(pts / link).astype(np.int64)
-        grid: dict = {}
-        for i, (cx, cy) in enumerate(cell.tolist()):
-            grid.setdefault((cx, cy), []).append(i)
-        link2 = link * link
-        for (cx, cy), members in grid.items():
-            near = [j for dx in (-1, 0, 1) for dy in (-1, 0, 1) for j in grid.get((cx + dx, cy + dy), ())]
-            near_arr = np.array(near)
-            for i in members:
-                d2 = ((pts[near_arr] - pts[i]) ** 2).sum(axis=1)
-                for j in near_arr[d2 < link2].tolist():
-                    ri, rj = find(i), find(j)
-                    if ri != rj:
-                        parent[max(ri, rj)] = min(ri, rj)
-        groups: dict = {}
-        for i in range(n):
-            groups.setdefault(find(i), []).append(i)
-        return [pts[idx] for _, idx in sorted(groups.items())]
-
-    def contours(self, viewpoint) -> list:
-        """The clusters as :class:`Contour` s seen from ``viewpoint`` (x, y[, ψ]) [m]: points
-        by increasing bearing, the extremes first/last; contours ordered right to left by the
-        bearing of their centroid. Bearings are measured about the direction of each
-        centroid, so a cluster behind the viewpoint does not wrap around ±π."""
-        vx, vy = float(viewpoint[0]), float(viewpoint[1])
-        out = []
-        for pts in self.clusters():
-            cen = pts.mean(axis=0)
-            base = math.atan2(cen[1] - vy, cen[0] - vx)
-            rel = _wrap(np.arctan2(pts[:, 1] - vy, pts[:, 0] - vx) - base)
-            order = np.lexsort((np.hypot(pts[:, 0] - vx, pts[:, 1] - vy), rel))
-            p = pts[order]
-            rel = rel[order]
-            out.append((base, Contour(p, (float(p[0, 0]), float(p[0, 1])), (float(p[-1, 0]), float(p[-1, 1])),
-                                      (float(cen[0]), float(cen[1])), float(_wrap(base + rel[0])),
-                                      float(_wrap(base + rel[-1])))))
-        if not out:
-            return []
-        head = float(viewpoint[2]) if len(viewpoint) > 2 else None
-        ref = head if head is not None else float(np.angle(np.exp(1j * np.array([b for b, _ in out])).mean()))
-        out.sort(key=lambda bc: float(_wrap(bc[0] - ref)))
-        return [c for _, c in out]
-
-    def crossover_candidates(self, viewpoint) -> list:
-        """The extreme points of every contour seen from ``viewpoint``: [(x, y), ...], right
-        then left for each contour, contours right to left."""
-        return [p for c in self.contours(viewpoint) for p in (c.right, c.left)]
-
-    def clear(self) -> None:
-        self._cells.clear()
-        self._extremes = None
-        self._fixed_since = None

@@ -84,6 +84,7 @@ class MissionResult:
     corrections: int = 0                    # RAS feasibility-only corrections inside Δ
     observed_current: tuple | None = None   # the drift observer's last estimate (c_x, c_y) [m/s]
     sensor: dict | None = None              # [sensor]: sweeps made, the circles last fitted to contours
+    hybrid: dict | None = None              # [sensor] with the automata: asmpc.sim.hybrid.HybridRun.summary()
     #: the plant's model error flown: {parameter: factor} ({} = the nominal model; asmpc.sim.plant)
     plant_parameter_scale: dict = field(default_factory=dict)
 
@@ -139,4 +140,11 @@ class MissionResult:
                 "sweeps": int(self.sensor["sweeps"]),
                 "sensed_circles": [[float(v) for v in c] for c in self.sensor["sensed_circles"]]},
             "plant_parameter_scale": {k: float(v) for k, v in self.plant_parameter_scale.items()},
+            # the hybrid architecture (thesis Ch. 6): None without [sensor] automata
+            "final_mode": None if self.hybrid is None else self.hybrid["final_mode"],
+            "safety_distance_m": None if self.hybrid is None else float(self.hybrid["safety_distance_m"]),
+            "transitions": None if self.hybrid is None else list(self.hybrid["transitions"]),
+            "hybrid": None if self.hybrid is None else {
+                k: v for k, v in self.hybrid.items()
+                if k not in ("final_mode", "safety_distance_m", "transitions", "contours")},
         }

@@ -1,0 +1,408 @@
+"""The obstacle management system of thesis Ch. 6 (SPEC §8), on line: from range sweeps to the
+automata's context, the circles the step masks, and the crossover point flown in Collision
+Avoidance mode.
+
+One :class:`ObstacleManager` per vehicle. Per sweep (:meth:`ObstacleManager.sweep`, the returns
+of one full sweep of the forward range sensor, world points [m]):
+
+1. the returns join the :class:`~asmpc.online.contours.ContourMap`; clusters closer than
+   ``link_m`` are one obstacle. The default link, 2 max(d_s, margin), merges every gap that a
+   vehicle keeping both the safety distance d_s and the step's obstacle margin on each side
+   could not fly through: such a gap is closed by construction (the fitted circle covers both
+   obstacles);
+2. each contour becomes a circle (:func:`~asmpc.online.contour_circles.contour_circle`, grown
+   by ``pad_m``): what the step masks and what the detour cost goes around;
+3. the crossover candidates (SPEC §8: extreme points of the contours in view, ordered right to
+   left) are kept when they are usable:
+
+   * an *outer* extreme (the right side of the rightmost contour in view, the left side of the
+     leftmost) is usable when that side is resolved: the sweep's outermost beam on that side
+     did not hit the contour (an obstacle wider than the view has no extreme point yet). Its
+     crossover point is the fitted centre pushed out through the extreme to R + margin + d_s;
+   * the *gap* between two neighbouring contours (the left extreme of one, the right of the
+     next) is usable when it passes the safe-passage test of Fig. 6.7
+     (:func:`~asmpc.online.passage.safe_passage`, d_s the safety distance, obstacle 1 the one
+     nearer the vehicle; P_L the far point the range finder sees along the line from the
+     vehicle through the gap's middle: the range of the beam nearest that bearing in this sweep,
+     or the sensor's maximum range when that beam returned nothing; a beam stopped short of the
+     gap means no passage) *and* the gap between the fitted circles exceeds 2 max(d_s, margin) — the
+     formula as written does not involve the gap's width (docs/hybrid.md). Its crossover point
+     is the middle of the gap;
+   * a crossover point closer than max(d_s, margin) to a contour's solid, or outside the
+     mission's operating area (``[mission] area_m``) when one is given, is dropped.
+
+The automata's context (:meth:`context`): an obstacle is present while the latest sweep
+returned something; ``time_in_range_s`` counts from the first sweep of the present run of
+sweeps with returns, ``time_clear_s`` from the last sweep that returned something (from 0 if
+none ever did). ``contour_time_s`` counts from the "obstacle in range" event while the
+manager reads the contour. ``contour_detected`` holds once the contours' extreme points have
+stayed fixed (within the map's ``fixed_tol_m``) over one sweep period — two sweeps agree — and
+stays latched until the obstacle is overcome. ``crossover_points`` is the number of usable
+candidates of the latest sweep with a contour in view; while avoiding (Update Obs. Contour) the
+chosen crossover point counts as one more as long as it keeps max(d_s, margin) from every contour, so that an
+obstacle passing out of the aperture is not taken for one without crossover points; and an
+open straight line from the vehicle to the target (clear of every circle by max(d_s, margin))
+counts as one, in both places.
+
+Crossover choice (:meth:`crossover_target`, SPEC §8 "choose the crossover by minimum V"): the
+usable point c minimising cpm |c − p| + V(c → target), V the tables' value at c with the heading
+from c to the target (or cpm |target − c| where V is not known), cpm the table's cost per metre.
+The choice is kept while the point stays usable, unless another is cheaper by more than 10 %
+(no chattering between two near-equal sides). It is the controller's target until the straight
+line from the vehicle to the mission target clears every circle by the margin, or the vehicle
+is within d_s of it.
+
+Numpy and the standard library only (the runtime's dependency rule); nothing raises on
+malformed returns (non-finite points are skipped).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Iterable, NamedTuple, Optional
+
+import numpy as np
+
+from asmpc.online.contour_circles import arc_residual, contour_circle, fit_circle
+from asmpc.online.contours import ContourMap, RangeReturn
+from asmpc.online.passage import safe_passage
+
+#: another candidate must be cheaper by this fraction to replace the chosen crossover point
+SWITCH_FRACTION = 0.10
+
+
+#: a contour is masked as its circle when it fits one (within the config's rms residual) of at
+#: most this radius [m]; otherwise as a chain along its polyline
+MAX_ARC_RADIUS_M = 10.0
+#: ... and the arc spans at least this angle about the centre [rad] (or the centre lies beyond it)
+MIN_ARC_SPAN_RAD = math.radians(60.0)
+
+
+def _arc_span(points, circle) -> float:
+    """The angle [rad] the points span about the circle's centre (the complement of the
+    largest empty angular gap)."""
+    a = np.sort(np.arctan2(points[:, 1] - circle[1], points[:, 0] - circle[0]))
+    if len(a) < 2:
+        return 0.0
+    gaps = np.diff(np.concatenate([a, [a[0] + 2.0 * math.pi]]))
+    return float(2.0 * math.pi - gaps.max())
+
+
+class Shape(NamedTuple):
+    """One contour as the step masks it: ``kind`` "circle" (``circle`` is its fitted circle,
+    grown) or "chain" (its ``points`` masked as a chain; ``circle`` contains it, for the
+    detour cost and the drawing); the :class:`~asmpc.online.contours.Contour` itself."""
+
+    kind: str
+    circle: tuple
+    points: np.ndarray
+    contour: object
+
+
+class Crossover(NamedTuple):
+    """One usable crossover candidate: the point flown to (x, y) [m], its kind ("right",
+    "left": an outer extreme; "gap": between two contours) and the contours it belongs to."""
+
+    point: tuple
+    kind: str
+    contours: tuple
+
+
+@dataclass(frozen=True)
+class ManagerConfig:
+    """The obstacle manager's settings. ``T_rd_s`` the sweep period [s], ``delta_s`` the
+    control horizon Δ [s], ``safety_distance_m`` d_s [m], ``margin_m`` the step's obstacle
+    margin [m], ``pad_m`` the growth of fitted circles [m], ``aperture_rad`` the sensor's
+    half-aperture [rad], ``rays`` its beams per sweep and ``max_range_m`` its range [m], ``area`` the operating area (x_min, x_max, y_min, y_max) [m] or None, ``arc_residual_m`` the rms residual within which a contour counts as an arc of its fitted
+    circle [m] (set it above the range noise), ``link_m`` the clustering distance
+    [m] (None: 2 max(d_s, margin)), ``resolution_m`` the contour map's cell [m]."""
+
+    T_rd_s: float
+    delta_s: float
+    safety_distance_m: float
+    margin_m: float = 0.5
+    pad_m: float = 0.2
+    aperture_rad: float = math.radians(45.0)
+    rays: int = 91
+    max_range_m: float = 20.0
+    area: Optional[tuple] = None
+    arc_residual_m: float = 0.05
+    link_m: Optional[float] = None
+    resolution_m: float = 0.1
+
+    @property
+    def link(self) -> float:
+        return float(self.link_m) if self.link_m else max(2.0 * self.keep_m, 0.3)
+
+    @property
+    def keep_m(self) -> float:
+        """The clearance a passage must leave on each side: max(d_s, margin) [m]."""
+        return max(self.safety_distance_m, self.margin_m)
+
+
+class ObstacleManager:
+    """Contours, circles, the automata's context and the crossover choice (module docstring)."""
+
+    def __init__(self, config: ManagerConfig):
+        self.config = c = config
+        self.map = ContourMap(link_m=c.link, resolution_m=c.resolution_m)
+        self.shapes: list = []               # Shape per contour
+        self.circles: list = []              # (x, y, r) [m] of the circle contours: what the step masks
+        self.polylines: list = []            # (m, 2) [m] of the chain contours: masked as chains
+        self.candidates: list = []           # usable Crossover s of the latest sweep with a contour in view
+        self.sweeps = 0
+        self._first_seen: Optional[float] = None
+        self._last_seen: Optional[float] = None
+        self._present = False
+        self._read_since: Optional[float] = None
+        self._detected = False
+        self._place = None
+        self.chosen: Optional[Crossover] = None
+        self.choices: list = []              # (t_s, x, y, kind) each time a crossover point is chosen
+        half = c.aperture_rad
+        self._spacing = 2.0 * half / max(c.rays - 1, 1) if c.rays > 1 else 2.0 * half
+        self._edge = half - self._spacing * 0.25 if c.rays > 1 else math.inf
+
+    # -- sweeps ----------------------------------------------------------------------------------------
+    def sweep(self, returns: Iterable[RangeReturn], pose, t: float) -> None:
+        """One full sweep's returns from ``pose`` (x, y, ψ) at time ``t`` [s]."""
+        rets = [r for r in returns if math.isfinite(r.point[0]) and math.isfinite(r.point[1])]
+        self.sweeps += 1
+        cs = self.map.update(rets, pose, t)
+        c = self.config
+        self.shapes = [sh for sh in (self._shape(k, pose) for k in cs) if sh is not None]
+        self.circles = [sh.circle for sh in self.shapes if sh.kind == "circle"]
+        self.polylines = [sh.points for sh in self.shapes if sh.kind == "chain"]
+        if self.shapes:
+            self._chain_pts = np.vstack([sh.points for sh in self.shapes if sh.kind == "chain"] or [np.zeros((0, 2))])
+            self._circ_arr = np.array(self.circles, float).reshape(-1, 3)
+        if rets:
+            if not self._present:
+                self._first_seen = float(t)
+            self._present, self._last_seen = True, float(t)
+        else:
+            self._present = False
+            return
+        # the contours in view: those holding a return of this sweep
+        pts = np.array([r.point for r in rets], float)
+        bear = np.array([r.bearing_rad for r in rets], float)
+        tol2 = (1.5 * c.resolution_m) ** 2 + 1e-12
+        view = []
+        px, py = pts[:, 0:1], pts[:, 1:2]
+        for sh in self.shapes:
+            dx, dy = px - sh.points[:, 0], py - sh.points[:, 1]
+            mine = (dx * dx + dy * dy).min(axis=1) <= tol2
+            if mine.any():
+                b = bear[mine]
+                view.append((sh, bool((b <= -self._edge).any()), bool((b >= self._edge).any())))
+        if view:
+            self.candidates = self._usable(view, pose, bear, np.array([r.range_m for r in rets], float))
+
+    def _shape(self, contour, pose) -> Optional["Shape"]:
+        """A contour as the step will mask it: its Kåsa circle when the contour is an arc of it
+        (rms residual within ``arc_residual_m``, radius at most MAX_ARC_RADIUS_M, and the centre
+        beyond the points seen from the vehicle or the arc spanning MIN_ARC_SPAN_RAD of it:
+        a vehicle beside or past an obstacle sees its far side closer than the centre; grown by the pad and to contain every point), else a chain along the
+        polyline (walls, clusters of several obstacles) with the circle that contains it for
+        the detour cost."""
+        pts = contour.points
+        pad = self.config.pad_m
+        if len(pts) == 0:
+            return None
+        fit = fit_circle(pts) if len(pts) >= 3 else None
+        if fit is not None and fit[2] <= MAX_ARC_RADIUS_M and arc_residual(pts, fit) <= self.config.arc_residual_m:
+            cen = pts.mean(axis=0)
+            vx, vy = float(pose[0]), float(pose[1])
+            beyond = math.hypot(fit[0] - vx, fit[1] - vy) > math.hypot(cen[0] - vx, cen[1] - vy)
+            if beyond or _arc_span(pts, fit) >= MIN_ARC_SPAN_RAD:
+                reach = float(np.max(np.hypot(pts[:, 0] - fit[0], pts[:, 1] - fit[1])))
+                return Shape("circle", (fit[0], fit[1], max(fit[2], reach) + pad), pts, contour)
+        enc = contour_circle(pts, pose, pad_m=pad)
+        return None if enc is None else Shape("chain", enc, pts, contour)
+
+    def _seen_range(self, bearing, bear, rng) -> float:
+        """The range [m] the sweep saw at body ``bearing`` [rad]: that of the return on the beam
+        nearest it (within one beam spacing), else the maximum range (nothing there)."""
+        c = self.config
+        b = (bearing + math.pi) % (2.0 * math.pi) - math.pi
+        if abs(b) > c.aperture_rad:
+            return 0.0                                  # outside the view: not seen
+        if bear.size:
+            i = int(np.argmin(np.abs(bear - b)))
+            if abs(bear[i] - b) <= self._spacing:
+                return float(rng[i])
+        return c.max_range_m
+
+    def _local(self, sh: "Shape", extreme) -> tuple:
+        """(centre, radius) of a contour's side for the passage test: the circle of a circle
+        contour, the facing extreme point with the pad for a chain."""
+        if sh.kind == "circle":
+            return (sh.circle[0], sh.circle[1]), sh.circle[2]
+        return (float(extreme[0]), float(extreme[1])), self.config.pad_m
+
+    def _gap(self, a: "Shape", b: "Shape") -> float:
+        """The free width [m] between two contours' solids (circles; chains: their points
+        grown by the pad)."""
+        pad = self.config.pad_m
+
+        def pts_circle(pts, circ):
+            return float(np.min(np.hypot(pts[:, 0] - circ[0], pts[:, 1] - circ[1]))) - circ[2] - pad
+        if a.kind == "circle" and b.kind == "circle":
+            return math.hypot(b.circle[0] - a.circle[0], b.circle[1] - a.circle[1]) - a.circle[2] - b.circle[2]
+        if a.kind == "circle":
+            return pts_circle(b.points, a.circle)
+        if b.kind == "circle":
+            return pts_circle(a.points, b.circle)
+        dx = a.points[:, 0:1] - b.points[:, 0]
+        dy = a.points[:, 1:2] - b.points[:, 1]
+        return float(np.sqrt((dx * dx + dy * dy).min())) - 2.0 * pad
+
+    def _usable(self, view, pose, bear, rng) -> list:
+        c = self.config
+        grow = c.margin_m + c.safety_distance_m
+        out = []
+        pv = (float(pose[0]), float(pose[1]))
+        psi = float(pose[2]) if len(pose) > 2 else 0.0
+        first, right_edge, _ = view[0]
+        if not right_edge:
+            out.append(Crossover(self._aside(first.contour.right, pv, -1.0, grow + c.pad_m + c.resolution_m), "right", (first,)))
+        for (sa, _, _), (sb, _, _) in zip(view[:-1], view[1:]):
+            gap = self._gap(sa, sb)
+            if gap <= 2.0 * c.keep_m:
+                continue
+            ea, eb = sa.contour.left, sb.contour.right          # the extremes facing the gap
+            mx, my = (ea[0] + eb[0]) / 2.0, (ea[1] + eb[1]) / 2.0
+            (ca, ra), (cb, rb) = self._local(sa, ea), self._local(sb, eb)
+            # obstacle 1 is the nearer one; P_L what the range finder sees through the gap
+            near_a = math.hypot(ca[0] - pv[0], ca[1] - pv[1]) <= math.hypot(cb[0] - pv[0], cb[1] - pv[1])
+            (c1, r1), (c2, r2) = ((ca, ra), (cb, rb)) if near_a else ((cb, rb), (ca, ra))
+            dx, dy = mx - pv[0], my - pv[1]
+            dd = math.hypot(dx, dy)
+            if dd <= 0:
+                continue
+            seen = self._seen_range(math.atan2(dy, dx) - psi, bear, rng)
+            if seen < dd:
+                continue                               # the beam through the gap stops short of it
+            pl = (pv[0] + dx / dd * seen, pv[1] + dy / dd * seen)
+            try:
+                ok = safe_passage(pv, c1, r1, c2, r2, pl, c.safety_distance_m).safe
+            except ValueError:
+                ok = False
+            if ok:
+                out.append(Crossover((mx, my), "gap", (sa, sb)))
+        last, _, left_edge = view[-1]
+        if not left_edge:
+            out.append(Crossover(self._aside(last.contour.left, pv, 1.0, grow + c.pad_m + c.resolution_m), "left", (last,)))
+        a = c.area
+        return [x for x in out if self._clear(x.point, c.keep_m) and
+                (a is None or (a[0] <= x.point[0] <= a[1] and a[2] <= x.point[1] <= a[3]))]
+
+    @staticmethod
+    def _aside(extreme, pv, side, dist):
+        """``extreme`` moved ``dist`` [m] square to the line of sight from ``pv``, to the left
+        (``side`` = 1) or the right (-1)."""
+        ex, ey = float(extreme[0]), float(extreme[1])
+        ux, uy = ex - pv[0], ey - pv[1]
+        n = math.hypot(ux, uy)
+        if n <= 0:
+            return ex, ey
+        return ex - side * uy / n * dist, ey + side * ux / n * dist
+
+    def _clear(self, p, grow) -> bool:
+        """Whether ``p`` keeps ``grow`` from every contour's solid (less a hair, so a point put
+        exactly at that distance stays)."""
+        if any(math.hypot(p[0] - x, p[1] - y) < r + grow - 1e-9 for x, y, r in self.circles):
+            return False
+        ch = getattr(self, "_chain_pts", None)
+        if ch is not None and len(ch):
+            if float(np.min(np.hypot(ch[:, 0] - p[0], ch[:, 1] - p[1]))) < self.config.pad_m + grow - 1e-9:
+                return False
+        return True
+
+    # -- the automata's context ---------------------------------------------------------------------
+    def context(self, t: float, place: str, position=None, target=None) -> dict:
+        """The :class:`~asmpc.online.automata.context.MissionContext` fields the obstacle manager
+        fills at time ``t`` [s], given the obstacle automaton's current ``place``, and the
+        vehicle's ``position`` and the mission ``target`` (x, y) [m] when known: a straight line
+        between them that clears every circle by max(d_s, margin) counts as one crossover
+        point (the way is open)."""
+        c = self.config
+        if place != self._place:
+            if place == "read_contour":
+                self._read_since = float(t)
+            if place == "no_obstacle_in_range":
+                self._detected, self._read_since, self.chosen = False, None, None
+            self._place = place
+        in_range = (t - self._first_seen) if self._present and self._first_seen is not None else 0.0
+        clear = 0.0 if self._present else (t - self._last_seen if self._last_seen is not None else t)
+        if place == "read_contour" and not self._detected and self.map.fixed_s(t) >= c.T_rd_s - 1e-9:
+            self._detected = True
+        n = len(self.candidates)
+        if position is not None and target is not None and \
+                self._line_clear(float(position[0]), float(position[1]), float(target[0]), float(target[1]), c.keep_m):
+            n += 1
+        if place == "update_contour" and self.chosen is not None and \
+                self._clear(self.chosen.point, c.keep_m):
+            n += 1
+        reading = place == "read_contour" and self._read_since is not None
+        return {"T_rd_s": c.T_rd_s, "delta_s": c.delta_s, "time_in_range_s": max(in_range, 0.0),
+                "time_clear_s": max(clear, 0.0),
+                "contour_time_s": (t - self._read_since) if reading and not self._detected else 0.0,
+                "contour_detected": self._detected, "crossover_points": n}
+
+    # -- Collision Avoidance: the crossover point ---------------------------------------------------
+    def crossover_target(self, position, target, cost: Callable[[tuple], float], cost_per_m: float,
+                         t: float = math.nan) -> Optional[tuple]:
+        """The point (x, y) [m] to fly to instead of ``target`` (x, y, ...) in Collision Avoidance
+        mode, or None when the mission target itself is to be flown (module docstring).
+        ``cost(point)`` is V from that point to the target (NaN/inf where unknown)."""
+        c = self.config
+        px, py = float(position[0]), float(position[1])
+        tx, ty = float(target[0]), float(target[1])
+        if self._line_clear(px, py, tx, ty):
+            return None
+        best, best_j, kept_j = None, math.inf, math.inf
+        for cand in self.candidates:
+            j = self._cost(cand.point, px, py, tx, ty, cost, cost_per_m)
+            if j < best_j:
+                best, best_j = cand, j
+            if self.chosen is not None and math.hypot(cand.point[0] - self.chosen.point[0],
+                                                      cand.point[1] - self.chosen.point[1]) < c.link:
+                if j < kept_j:
+                    kept_j, kept = j, cand
+        if best is None:
+            ch = self.chosen
+            if ch is None or not self._clear(ch.point, c.keep_m):
+                return None
+        elif self.chosen is not None and math.isfinite(kept_j) and kept_j <= (1.0 + SWITCH_FRACTION) * best_j:
+            self.chosen = kept
+        else:
+            self.chosen = best
+            self.choices.append((float(t), float(best.point[0]), float(best.point[1]), best.kind))
+        p = self.chosen.point
+        if math.hypot(p[0] - px, p[1] - py) <= c.safety_distance_m:
+            return None
+        return p
+
+    def _cost(self, p, px, py, tx, ty, cost, cpm) -> float:
+        v = cost(p)
+        if not (isinstance(v, float) and math.isfinite(v)):
+            v = cpm * math.hypot(tx - p[0], ty - p[1])
+        return cpm * math.hypot(p[0] - px, p[1] - py) + v
+
+    def _line_clear(self, px, py, tx, ty, m=None) -> bool:
+        """The segment vehicle -> target clears every contour's solid by ``m`` (default: the margin)."""
+        m = self.config.margin_m if m is None else m
+        dx, dy = tx - px, ty - py
+        L2 = dx * dx + dy * dy
+        for x, y, r in self.circles:
+            s = 0.0 if L2 <= 0 else min(max(((x - px) * dx + (y - py) * dy) / L2, 0.0), 1.0)
+            if math.hypot(px + s * dx - x, py + s * dy - y) < r + m:
+                return False
+        ch = getattr(self, "_chain_pts", None)
+        if ch is not None and len(ch):
+            s = np.zeros(len(ch)) if L2 <= 0 else np.clip(((ch[:, 0] - px) * dx + (ch[:, 1] - py) * dy) / L2, 0.0, 1.0)
+            if float(np.min(np.hypot(px + s * dx - ch[:, 0], py + s * dy - ch[:, 1]))) < self.config.pad_m + m:
+                return False
+        return True

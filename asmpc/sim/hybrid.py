@@ -1,0 +1,193 @@
+"""The hybrid control architecture of thesis Ch. 6 on a simulated vehicle: the forward range
+sensor, the obstacle manager and the three automata, once per decision (docs/hybrid.md).
+
+A scenario's ``[sensor]`` table puts a :class:`HybridRun` on the agent (unless
+``hybrid = false``: then the controller is only given the circles fitted to the contours,
+without automata). Each decision:
+
+1. (at every plant sample, not only at decisions) a sweep when one is due, from the true pose
+   against the true circles (:class:`~asmpc.sim.range_sensor.RangeSensor`), handed to the
+   :class:`~asmpc.online.obstacle_manager.ObstacleManager`, and a tick of the automata;
+2. the :class:`~asmpc.online.automata.context.MissionContext` is filled from the manager, the
+   previous decisions' statuses (``feasible`` is False after 2 consecutive decisions in which
+   every cloud path entered an obstacle or the vehicle was inside one) and the mission, and the
+   :class:`~asmpc.online.automata.system.HybridSystem` ticks;
+3. in Collision Avoidance mode the controller's target is the crossover point chosen by
+   minimum V (until the line to the mission target is clear); in every mode the controller is
+   given what the manager made of the contours (circles, and polylines masked as chains), never
+   the true circles.
+
+When the main automaton reaches an outcome (Mission Aborted, Failed Mission) the run stops;
+at the end of a run a last tick records Destination reached, or Failed Mission (collision, time
+limit). Times: ``sweep_us`` is the manager's processing of each sweep [µs] (contours,
+circles, candidates: on a vehicle, the sensor's thread once per T_rd; the simulated sensor
+itself is excluded), ``hybrid_us`` the automata and the crossover choice per decision [µs];
+both are reported next to the controller's step time.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from asmpc.online.automata import supervisor as sup
+from asmpc.online.automata.context import MissionContext
+from asmpc.online.automata.system import HybridSystem
+from asmpc.online.obstacle_manager import ManagerConfig, ObstacleManager
+from asmpc.sim.range_sensor import RangeSensor, RangeSensorConfig
+
+#: statuses in which no cloud path kept out of the obstacles
+BLOCKED_STATUSES = ("all_blocked", "inside_obstacle")
+#: consecutive blocked decisions that make "no feasible reach-set trajectory"
+BLOCKED_DECISIONS = 2
+#: [sensor] keys that are not the sensor's own
+HYBRID_KEYS = ("circle_pad_m", "safety_distance_m", "link_m", "hybrid", "contour_resolution_m")
+
+
+class HybridRun:
+    """Sensor, obstacle manager and automata of one agent (module docstring). ``sensor_cfg``
+    the scenario's ``[sensor]`` dict, ``delta_s`` the controller's Δ [s], ``margin_m`` its
+    obstacle margin [m], ``time_limit_s`` the mission's."""
+
+    def __init__(self, sensor_cfg: dict, *, delta_s: float, margin_m: float, time_limit_s: float,
+                 cost_per_m: float = 1.0, area=None):
+        cfg = {k: v for k, v in sensor_cfg.items() if k not in HYBRID_KEYS}
+        self.sensor = RangeSensor(RangeSensorConfig(**cfg))
+        ds = sensor_cfg.get("safety_distance_m")
+        self.safety_distance_m = float(margin_m if ds is None else ds)
+        pad = float(sensor_cfg.get("circle_pad_m", 0.2)) + 3.0 * float(sensor_cfg.get("noise_std_m", 0.0))
+        sc = self.sensor.config
+        self.manager = ObstacleManager(ManagerConfig(
+            T_rd_s=sc.sweep_period_s, delta_s=float(delta_s), safety_distance_m=self.safety_distance_m,
+            margin_m=float(margin_m), pad_m=pad, aperture_rad=math.radians(sc.aperture_deg), rays=sc.rays,
+            max_range_m=sc.max_range_m, area=None if area is None else tuple(map(float, area)),
+            link_m=sensor_cfg.get("link_m"), resolution_m=float(sensor_cfg.get("contour_resolution_m") or 0.1),
+            arc_residual_m=max(0.05, 2.0 * sc.noise_std_m)))
+        self.system = HybridSystem()
+        self.time_limit_s = float(time_limit_s)
+        self.cost_per_m = float(cost_per_m)
+        self.ctx = MissionContext(T_rd_s=sc.sweep_period_s, delta_s=float(delta_s), time_limit_s=self.time_limit_s)
+        self.blocked = 0
+        self._pos = self._goal = None      # the vehicle's last position and the mission target (x, y)
+        self.timeline: list = []           # (t_s, supervisor place) at each change
+        self.snapshots: list = []          # (t_s, x, y, psi) of each sweep
+        self.hybrid_us: list = []          # automata + crossover per decision [µs]
+        self.sweep_us: list = []           # the manager's processing of one sweep [µs]
+        self.crossover_steps = 0
+        self.system.start(self.ctx, 0.0)
+        self._mark(0.0)
+
+    # -- per decision ---------------------------------------------------------------------------------
+    def decide(self, t: float, pose, target, obstacles_true, value_at) -> tuple:
+        """(target for the controller (x, y, ψ), circles and contour polylines it is told) at time ``t`` [s] for the
+        vehicle's true ``pose`` (x, y, ψ) and the mission ``target``; ``value_at(x, y, ψ)`` is V
+        from that pose to the mission target (NaN where unknown)."""
+        self._goal = (float(target[0]), float(target[1]))
+        self.sense(t, pose, obstacles_true)
+        self._pos = (float(pose[0]), float(pose[1]))
+        w0 = time.perf_counter()
+        self._tick(t)
+        out = tuple(target)
+        if self.system.mode == sup.COLLISION_AVOIDANCE:
+            tx, ty = float(target[0]), float(target[1])
+
+            def cost(p):
+                return value_at(p[0], p[1], math.atan2(ty - p[1], tx - p[0]))
+            c = self.manager.crossover_target(pose, target, cost, self.cost_per_m, t)
+            if c is not None:
+                out = (float(c[0]), float(c[1]), math.atan2(ty - c[1], tx - c[0]))
+                self.crossover_steps += 1
+        self.hybrid_us.append((time.perf_counter() - w0) * 1e6)
+        return out, list(self.manager.circles), list(self.manager.polylines)
+
+    def sense(self, t: float, pose, obstacles_true) -> bool:
+        """A sweep if one is due at ``t`` [s] from the true ``pose`` (x, y, ψ) against the true
+        circles, handed to the manager, then a tick of the automata (their log keeps the
+        sensor's time base). True if a sweep was made. The agent calls it at every plant sample."""
+        if not self.sensor.due(t):
+            return False
+        self._pos = (float(pose[0]), float(pose[1]))
+        returns = self.sensor.sweep(pose, np.asarray(obstacles_true, float).reshape(-1, 3), t)
+        self.snapshots.append((float(t), float(pose[0]), float(pose[1]), float(pose[2])))
+        w0 = time.perf_counter()
+        self.manager.sweep(returns, pose, t)
+        self.sweep_us.append((time.perf_counter() - w0) * 1e6)
+        self._tick(t)
+        return True
+
+    def decided(self, status: str) -> None:
+        """The decision's status: ``feasible`` for the next tick."""
+        self.blocked = self.blocked + 1 if status in BLOCKED_STATUSES else 0
+
+    def finish(self, t: float, reached: bool, collided: bool) -> None:
+        """The last tick at the end of the run (destination reached, or failed)."""
+        self.ctx.target_reached, self.ctx.collided = bool(reached), bool(collided)
+        if not reached and not collided and not self.finished:
+            self.ctx.t_s = max(float(t), self.time_limit_s + 1e-9)    # ran out of time: failed
+        self._tick(t, fill=False)
+        if self.finished:
+            self.system.end(self.ctx, t)
+
+    def collided(self, t: float) -> None:
+        """A collision at ``t``: Failed Mission at once."""
+        self.ctx.collided = True
+        self._tick(t, fill=False)
+
+    # -- state ------------------------------------------------------------------------------------------
+    @property
+    def finished(self) -> bool:
+        return self.system.finished
+
+    @property
+    def final_mode(self):
+        return self.system.final_mode
+
+    def _tick(self, t, fill=True):
+        ctx = self.ctx
+        if fill:
+            ctx.t_s = float(t)
+            for k, v in self.manager.context(t, self.system.obstacles.place, self._pos, self._goal).items():
+                setattr(ctx, k, v)
+            ctx.feasible = self.blocked < BLOCKED_DECISIONS
+        self.system.tick(ctx, t)
+        # the manager sees its automaton's new place at once (the read-contour clock starts now)
+        self.manager.context(t, self.system.obstacles.place)
+        self._mark(t)
+
+    def _mark(self, t):
+        m = self.system.mode
+        if not self.timeline or self.timeline[-1][1] != m:
+            self.timeline.append((float(t), m))
+
+    def summary(self) -> dict:
+        """What the run reports (``MissionResult.hybrid``; --json ``hybrid``)."""
+        us = np.asarray(self.hybrid_us, float)
+        sc = self.sensor.config
+        return {"final_mode": self.final_mode, "safety_distance_m": self.safety_distance_m,
+                "sensor": {"aperture_deg": sc.aperture_deg, "max_range_m": sc.max_range_m,
+                           "sweep_period_s": sc.sweep_period_s},
+                "transitions": [{"t_s": e.t_s, "automaton": e.automaton, "from": e.source, "to": e.target,
+                                 "event": e.event} for e in self.system.transitions],
+                "mode_timeline": [{"t_s": t, "mode": m} for t, m in self.timeline],
+                "places": {w: self.system.places(w) for w in ("main", "supervisor", "obstacles")},
+                "sweeps": [{"t_s": t, "x": x, "y": y, "psi": p} for t, x, y, p in self.snapshots],
+                "crossovers": [{"t_s": t, "x": x, "y": y, "kind": k} for t, x, y, k in self.manager.choices],
+                "crossover_steps": self.crossover_steps,
+                "contours": [c.points.tolist() for c in self.manager.map.contours(self.snapshots[-1][1:])]
+                if self.snapshots else [],
+                "sensed_circles": [list(map(float, c)) for c in self.manager.circles],
+                "sensed_chains": len(self.manager.polylines),
+                "shapes": [{"kind": sh.kind, "circle": list(map(float, sh.circle))} for sh in self.manager.shapes],
+                "faults": [str(f) for r in (self.system.main, self.system.supervisor, self.system.obstacles)
+                           for f in r.faults],
+                "hybrid_us": _pcts(us), "sweep_us": _pcts(np.asarray(self.sweep_us, float))}
+
+
+def _pcts(us) -> dict:
+    """p50 / p99 / p99.9 / max of times [µs] (None when there are none)."""
+    if not us.size:
+        return {"p50": None, "p99": None, "p999": None, "max": None}
+    return {"p50": float(np.percentile(us, 50)), "p99": float(np.percentile(us, 99)),
+            "p999": float(np.percentile(us, 99.9)), "max": float(us.max())}
