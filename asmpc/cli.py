@@ -562,6 +562,17 @@ def _campaign_text(s) -> str:
                      (_gamma_text(s["gamma_m"]) if s.get("gamma_m") else "not reported"))
     elif s.get("gamma_m"):
         lines.append(f"γ used m {_gamma_text(s['gamma_m'])}")
+    if s.get("final_modes"):         # the hybrid architecture ([sensor] automata)
+        sp, fp = s["success_rate_passable"], s["failed_passable"]
+        lines.append(f"final modes {s['final_modes']}; passable fields {s['passable_runs']}/{s['runs']}, success "
+                     f"on them {'-' if sp is None else f'{100 * sp:.1f}%'}" +
+                     (f" (failed: {', '.join(map(str, fp[:20]))}{' …' if len(fp) > 20 else ''})" if fp else "") +
+                     f"; impassable {s['impassable_runs']}, {s['aborted_impassable']} ended mission_aborted")
+        sw, hy = s.get("sweep_us") or {}, s.get("hybrid_us") or {}
+        lines.append(f"sweep µs p50 {f(sw.get('p50'), '.0f')}, p99 {f(sw.get('p99'), '.0f')}; automata µs p50 "
+                     f"{f(hy.get('p50'), '.0f')}, p99 {f(hy.get('p99'), '.0f')} (runs' own percentiles)" +
+                     (f"; below the safety distance: runs {s['below_safety_distance'][:10]}"
+                      if s.get("below_safety_distance") else ""))
     if s["failed"]:
         shown = ", ".join(map(str, s["failed"][:20])) + (" …" if len(s["failed"]) > 20 else "")
         lines.append(f"failed runs (replay one with --run-index I): {shown}")

@@ -33,10 +33,10 @@ CHOSEN = {Status.OK} | ({Status.MARGIN_RELAXED} if hasattr(Status, "MARGIN_RELAX
 
 class Case:
     """One generated call: the arguments, and what the input class requires."""
-    __slots__ = ("state", "target", "obstacles", "rows", "expect", "pose")
+    __slots__ = ("state", "target", "obstacles", "rows", "expect", "pose", "contours")
 
-    def __init__(self, state, target, obstacles=(), rows=(), expect=None, pose=None):
-        self.state, self.target, self.obstacles = state, target, obstacles
+    def __init__(self, state, target, obstacles=(), rows=(), expect=None, pose=None, contours=None):
+        self.state, self.target, self.obstacles, self.contours = state, target, obstacles, contours
         self.rows = rows            # the obstacles as float triples (for the oracle)
         self.expect = expect        # the status required, or None (any documented one)
         self.pose = pose            # the state as floats (None when invalid)
@@ -240,6 +240,48 @@ def gen_bad_obstacles(rng):
     return Case(s, t, BAD_OBSTACLES[int(rng.integers(len(BAD_OBSTACLES)))](), (), Status.INVALID_OBSTACLES, s)
 
 
+def _polyline(rng, s):
+    """A contour near the vehicle: an arc or a broken wall, 2-60 vertices (world frame)."""
+    k = int(rng.integers(2, 60))
+    cx, cy = s[0] + rng.uniform(-4, 4), s[1] + rng.uniform(-4, 4)
+    if rng.random() < 0.5:
+        a = rng.uniform(-math.pi, math.pi) + np.linspace(0, rng.uniform(0.2, 3.0), k)
+        r = rng.uniform(0.2, 3.0)
+        return np.column_stack([cx + r * np.cos(a), cy + r * np.sin(a)])
+    return np.column_stack([cx, cy]) + np.cumsum(rng.normal(0, 0.3, (k, 2)), axis=0)
+
+
+def gen_contours(rng):
+    """Valid contour polylines (and sometimes circles): a chosen path must stay out of their
+    chains (the oracle masks the chains' circles)."""
+    from asmpc.online.contour_circles import polyline_chain
+    t = _target(rng)
+    s = _near_state(rng, t)
+    polys = [_polyline(rng, s) for _ in range(int(rng.integers(1, 4)))]
+    circles = _near_rows(rng, s, int(rng.integers(0, 3))) if rng.random() < 0.5 else []
+    rows = [tuple(map(float, c)) for p in polys for c in polyline_chain(p)] + list(circles)
+    shape = polys if rng.random() < 0.5 else [p.tolist() for p in polys]
+    return Case(s, t, _obstacle_container(rng, circles) if circles else (), rows, None, s, contours=shape)
+
+
+BAD_CONTOURS = [lambda: 5, lambda: [[1.0, 2.0, 3.0]], lambda: [[(0.0, math.nan)]], lambda: [[(1e9, 0.0)]],
+                lambda: [[]], lambda: [["a", "b"]], lambda: [[(0.0, 1.0)], None], lambda: _endless_contours()]
+
+
+def _endless_contours():
+    def gen():
+        while True:
+            yield [(0.0, 1.0), (1.0, 1.0)]
+    return gen()
+
+
+def gen_bad_contours(rng):
+    t = _target(rng)
+    s = _near_state(rng, t)
+    return Case(s, t, (), (), Status.INVALID_OBSTACLES, s,
+                contours=BAD_CONTOURS[int(rng.integers(len(BAD_CONTOURS)))]())
+
+
 CLASSES = {
     "valid": (gen_valid, 0.30),
     "huge_obstacles": (gen_huge_obstacles, 0.10),
@@ -250,6 +292,8 @@ CLASSES = {
     "bad_target": (gen_bad_target, 0.08),
     "bad_obstacles": (gen_bad_obstacles, 0.15),
     "many_obstacles": (gen_many_obstacles, 0.02),
+    "contours": (gen_contours, 0.06),
+    "bad_contours": (gen_bad_contours, 0.03),
 }
 
 
@@ -305,7 +349,8 @@ def run(tables_path: str, calls: int, seed: int, budget_us: float | None = None,
         case = CLASSES[name][0](rng)
         t0 = time.perf_counter_ns()
         try:
-            d = ctl.step(case.state, case.target, case.obstacles)
+            d = ctl.step(case.state, case.target, case.obstacles) if case.contours is None else \
+                ctl.step(case.state, case.target, case.obstacles, contours=case.contours)
         except Exception as exc:        # what the fuzz counts: must never happen
             exceptions[f"{name}: {type(exc).__name__}"] += 1
             if len(examples["exception"]) < 5:

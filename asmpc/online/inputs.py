@@ -225,16 +225,19 @@ def parse_obstacles(obstacles):
         return None, f"unreadable ({_kind(exc)}: {_short(exc)})"
 
 
-def parse_contours(contours, max_vertices: int = 100_000):
+def parse_contours(contours, max_vertices: int = 100_000, max_contours: int = 1_000):
     """``contours`` (None, or an iterable of polylines, each an iterable of (x, y) [m]) as a list
     of float64 (m, 2) arrays (None when there are none): ``(list_or_None, None)``, or ``(None,
     reason)``. Every vertex must be finite and within FAR_M of the origin; at most
-    ``max_vertices`` in all. Never raises."""
+    ``max_contours`` contours and ``max_vertices`` vertices in all (an endless iterator is
+    refused, not followed). Never raises."""
     if contours is None:
         return None, None
     try:
         out, total = [], 0
         for i, c in enumerate(contours):
+            if i >= max_contours:
+                return None, f"more than {max_contours} contours"
             a = np.asarray(c, dtype=np.float64)
             if a.ndim != 2 or a.shape[1] != 2 or len(a) == 0:
                 return None, f"contour {i}: expected a non-empty sequence of (x, y) points, got shape {a.shape}"

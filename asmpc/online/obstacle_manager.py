@@ -160,6 +160,7 @@ class ObstacleManager:
         self._place = None
         self.chosen: Optional[Crossover] = None
         self.choices: list = []              # (t_s, x, y, kind) each time a crossover point is chosen
+        self._v_cache: dict = {}             # (candidate x, y, target x, y) -> V from the candidate
         half = c.aperture_rad
         self._spacing = 2.0 * half / max(c.rays - 1, 1) if c.rays > 1 else 2.0 * half
         self._edge = half - self._spacing * 0.25 if c.rays > 1 else math.inf
@@ -386,7 +387,12 @@ class ObstacleManager:
         return p
 
     def _cost(self, p, px, py, tx, ty, cost, cpm) -> float:
-        v = cost(p)
+        key = (p[0], p[1], tx, ty)
+        v = self._v_cache.get(key)
+        if v is None:                      # V from a candidate: once per candidate and target
+            if len(self._v_cache) > 256:
+                self._v_cache.clear()
+            v = self._v_cache[key] = cost(p)
         if not (isinstance(v, float) and math.isfinite(v)):
             v = cpm * math.hypot(tx - p[0], ty - p[1])
         return cpm * math.hypot(p[0] - px, p[1] - py) + v

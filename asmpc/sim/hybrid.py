@@ -22,7 +22,7 @@ at the end of a run a last tick records Destination reached, or Failed Mission (
 limit). Times: ``sweep_us`` is the manager's processing of each sweep [µs] (contours,
 circles, candidates: on a vehicle, the sensor's thread once per T_rd; the simulated sensor
 itself is excluded), ``hybrid_us`` the automata and the crossover choice per decision [µs];
-both are reported next to the controller's step time.
+both are reported next to the controller's step time (the step keeps its own budget).
 """
 
 from __future__ import annotations
@@ -75,6 +75,8 @@ class HybridRun:
         self.snapshots: list = []          # (t_s, x, y, psi) of each sweep
         self.hybrid_us: list = []          # automata + crossover per decision [µs]
         self.sweep_us: list = []           # the manager's processing of one sweep [µs]
+        self.coincident_sweep_us: list = []  # per decision: the sweep processed at the same instant [µs] (0: none)
+        self._last_sweep = None
         self.crossover_steps = 0
         self.system.start(self.ctx, 0.0)
         self._mark(0.0)
@@ -100,6 +102,8 @@ class HybridRun:
                 out = (float(c[0]), float(c[1]), math.atan2(ty - c[1], tx - c[0]))
                 self.crossover_steps += 1
         self.hybrid_us.append((time.perf_counter() - w0) * 1e6)
+        ls = self._last_sweep
+        self.coincident_sweep_us.append(ls[1] if ls is not None and abs(ls[0] - t) < 1e-9 else 0.0)
         return out, list(self.manager.circles), list(self.manager.polylines)
 
     def sense(self, t: float, pose, obstacles_true) -> bool:
@@ -114,8 +118,17 @@ class HybridRun:
         w0 = time.perf_counter()
         self.manager.sweep(returns, pose, t)
         self.sweep_us.append((time.perf_counter() - w0) * 1e6)
+        self._last_sweep = (float(t), self.sweep_us[-1])
         self._tick(t)
         return True
+
+    @property
+    def last_decision_us(self) -> float:
+        """The time the last decision spent outside the controller's step [µs]: the automata, the
+        crossover choice and a sweep processed at the same instant."""
+        if not self.hybrid_us:
+            return 0.0
+        return self.hybrid_us[-1] + self.coincident_sweep_us[-1]
 
     def decided(self, status: str) -> None:
         """The decision's status: ``feasible`` for the next tick."""
@@ -179,10 +192,15 @@ class HybridRun:
                 if self.snapshots else [],
                 "sensed_circles": [list(map(float, c)) for c in self.manager.circles],
                 "sensed_chains": len(self.manager.polylines),
-                "shapes": [{"kind": sh.kind, "circle": list(map(float, sh.circle))} for sh in self.manager.shapes],
+                "shapes": [{"kind": sh.kind, "circle": list(map(float, sh.circle)),
+                            **({"points": sh.points.tolist()} if sh.kind == "chain" else {})}
+                           for sh in self.manager.shapes],
                 "faults": [str(f) for r in (self.system.main, self.system.supervisor, self.system.obstacles)
                            for f in r.faults],
-                "hybrid_us": _pcts(us), "sweep_us": _pcts(np.asarray(self.sweep_us, float))}
+                "hybrid_us": _pcts(us), "sweep_us": _pcts(np.asarray(self.sweep_us, float)),
+                # raw per-decision / per-sweep times for the bench (left out of --json)
+                "_decision_hybrid_us": list(self.hybrid_us), "_decision_sweep_us": list(self.coincident_sweep_us),
+                "_sweep_us": list(self.sweep_us)}
 
 
 def _pcts(us) -> dict:

@@ -146,5 +146,5 @@ class MissionResult:
             "transitions": None if self.hybrid is None else list(self.hybrid["transitions"]),
             "hybrid": None if self.hybrid is None else {
                 k: v for k, v in self.hybrid.items()
-                if k not in ("final_mode", "safety_distance_m", "transitions", "contours")},
+                if k not in ("final_mode", "safety_distance_m", "transitions", "contours") and not k.startswith("_")},
         }

@@ -1,0 +1,166 @@
+"""Issue 11: the thesis's hybrid-architecture scenarios flown end to end (Figs. 6.10a, 6.12a-f,
+no passage), with the automata driven by the range sensor only; their transition logs against
+the automata; and the scenario checks that refuse what cannot be simulated."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from tests.conftest import EXAMPLES
+
+REACHING = ["fig6_12_a", "fig6_12_b", "fig6_12_c", "fig6_12_d", "fig6_12_e", "fig6_12_f", "fig6_10_a"]
+
+
+@pytest.fixture(scope="module")
+def fly(default_build, default_config):
+    from asmpc.config import load_scenario_config
+    from asmpc.online import Controller, load_tables
+    from asmpc.sim import run_mission
+    tables = load_tables(default_build.path)
+    cache = {}
+
+    def run(name):
+        if name not in cache:
+            sc = load_scenario_config(EXAMPLES / f"{name}.toml")
+            cache[name] = (sc, run_mission(Controller(tables), default_config.model, default_config.cost, sc))
+        return cache[name]
+    return run
+
+
+def _declared(automaton) -> set:
+    return {(t.source, t.target, t.event) for t in automaton.transitions}
+
+
+def _check_log(js) -> None:
+    """Every logged edge is an edge of its automaton, in time order, each from the place the
+    previous edge of that automaton left it in."""
+    from asmpc.online.automata import collision_avoidance, main, supervisor
+    autos = {"main": main.MAIN, "supervisor": supervisor.SUPERVISOR,
+             "obstacles": collision_avoidance.COLLISION_AVOIDANCE_MANAGER}
+    at = {k: a.initial for k, a in autos.items()}
+    last_t = -np.inf
+    for e in js["transitions"]:
+        assert (e["from"], e["to"], e["event"]) in _declared(autos[e["automaton"]]), e
+        assert e["from"] == at[e["automaton"]], e
+        assert e["t_s"] >= last_t
+        at[e["automaton"]], last_t = e["to"], e["t_s"]
+
+
+@pytest.mark.parametrize("name", REACHING)
+def test_figure_scenarios_reach_with_clearance(fly, name):
+    sc, res = fly(name)
+    js = res.to_json_dict()
+    assert res.reached and res.collisions == 0, (name, js["stop_reason"])
+    assert js["final_mode"] == "destination_reached"
+    assert js["safety_distance_m"] == pytest.approx(sc.sensor["safety_distance_m"])
+    if sc.obstacles:
+        assert js["min_clearance_m"] >= js["safety_distance_m"], name
+    _check_log(js)
+    places = js["hybrid"]["places"]
+    assert places["main"] == ["beginning", "active", "destination_reached", "end"]
+    if not sc.obstacles:
+        assert places["supervisor"] == ["normal_mpc"] and places["obstacles"] == ["no_obstacle_in_range"]
+    else:
+        # each encounter: Normal -> Explore (in range) -> Collision Avoidance (crossover points)
+        sup = places["supervisor"]
+        assert sup[:3] == ["normal_mpc", "explore", "collision_avoidance"], sup
+        assert "abort_mission" not in sup
+        assert places["obstacles"][:3] == ["no_obstacle_in_range", "read_contour", "update_contour"]
+
+
+def test_the_controller_is_never_told_the_true_circles(fly):
+    sc, res = fly("fig6_12_e")
+    true = {(o.x, o.y, o.radius) for o in sc.obstacles}
+    told = {tuple(c) for c in res.to_json_dict()["hybrid"]["sensed_circles"]}
+    assert told and not (told & true)
+
+
+def _y_at(res, x0):
+    log = res.log
+    i = int(np.argmin(np.abs(log["x"] - x0)))
+    return float(log["y"][i])
+
+
+def test_spaced_obstacles_are_passed_between_and_close_ones_around(fly):
+    """Fig. 6.12(c): the gap is a safe passage, flown; (d): too close, gone around both."""
+    _, spaced = fly("fig6_12_c")           # obstacles at (5, ±1.5), r 0.5
+    assert abs(_y_at(spaced, 5.0)) < 1.0 - 0.3
+    _, close = fly("fig6_12_d")            # obstacles at (5, ±0.6), r 0.5: 0.2 m apart
+    assert abs(_y_at(close, 5.0)) > 1.1 + 0.3
+    assert close.to_json_dict()["hybrid"]["crossovers"]
+
+
+def test_no_passage_aborts_without_collision(fly):
+    sc, res = fly("no_passage")
+    js = res.to_json_dict()
+    assert js["final_mode"] == "mission_aborted" and not res.reached and res.collisions == 0
+    _check_log(js)
+    assert js["hybrid"]["places"]["supervisor"][-1] == "abort_mission"
+    assert js["hybrid"]["places"]["main"] == ["beginning", "active", "mission_aborted", "end"]
+    assert res.sim_time_s < sc.time_limit_s / 2      # it stopped at the abort, not at the time limit
+
+
+def test_no_passage_cli_exits_1_with_the_mode(default_build):
+    r = subprocess.run([sys.executable, "-m", "asmpc.cli", "run", EXAMPLES / "unicycle.toml", "--scenario",
+                        EXAMPLES / "no_passage.toml", "--tables", default_build.path, "--json"],
+                       capture_output=True, text=True)
+    assert r.returncode == 1, r.stderr
+    assert "Traceback" not in r.stderr
+    js = json.loads(r.stdout)
+    assert js["final_mode"] == "mission_aborted" and js["collisions"] == 0
+    assert [e["event"] for e in js["transitions"]][-2:] == ["mission_aborted", "end"]
+
+
+def _scenario_with(tmp_path, obstacles, extra=""):
+    text = ("[mission]\nstart = [0.0, 0.0, 0.0]\ntarget = [10.0, 0.0, 0.0]\nposition_tolerance_m = 0.25\n"
+            "heading_tolerance_rad = 0.2\ntime_limit_s = 30.0\n" + extra)
+    for x, y, r in obstacles:
+        text += f"\n[[obstacles]]\ncenter = [{x}, {y}]\nradius = {r}\n"
+    p = tmp_path / "s.toml"
+    p.write_text(text + "\n[sensor]\nsweep_period_s = 0.5\nmax_range_m = 8.0\n")
+    return p
+
+
+@pytest.mark.parametrize("obstacles, extra, key, words", [
+    ([(5.0, 0.0, 0.6), (5.8, 0.5, 0.5)], "", "obstacles[1]", "overlap"),
+    ([(5.0, 0.0, 0.0)], "", "obstacles[0].radius", "> 0"),
+    ([(0.2, 0.0, 0.5)], "", "obstacles[0]", "start is inside"),
+    ([(10.0, 0.1, 0.5)], "", "obstacles[0]", "covers the target"),
+    ([], "area_m = [1.0, 12.0, -3.0, 3.0]\n", "mission.area_m", "contains the start"),
+    ([], "area_m = [0.0, 12.0, 3.0, -3.0]\n", "mission.area_m", "y_min < y_max"),
+])
+def test_bad_obstacles_and_areas_exit_2_naming_the_problem(default_build, tmp_path, obstacles, extra, key, words):
+    p = _scenario_with(tmp_path, obstacles, extra)
+    r = subprocess.run([sys.executable, "-m", "asmpc.cli", "run", EXAMPLES / "unicycle.toml", "--scenario", p,
+                        "--tables", default_build.path], capture_output=True, text=True)
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    assert "Traceback" not in r.stderr
+    assert key in r.stderr and words in r.stderr, r.stderr
+
+
+def test_touching_obstacles_are_not_overlapping(tmp_path):
+    from asmpc.config import load_scenario_config
+    p = _scenario_with(tmp_path, [(5.0, 0.0, 0.5), (6.0, 0.0, 0.5)])
+    assert len(load_scenario_config(p).obstacles) == 2
+
+
+def test_overlap_check_scales_to_many_obstacles(tmp_path):
+    """10,000 apart circles on a grid load (the sweep is not quadratic), one moved onto its
+    neighbour is found."""
+    import time
+    from asmpc.config import ConfigError, load_scenario_config
+    xs = [(20.0 + 1.0 * (i % 100), -50.0 + 1.0 * (i // 100), 0.4) for i in range(10_000)]
+    p = _scenario_with(tmp_path, xs)
+    t0 = time.perf_counter()
+    assert len(load_scenario_config(p).obstacles) == 10_000
+    assert time.perf_counter() - t0 < 30.0
+    xs[5077] = (xs[5076][0] + 0.5, xs[5076][1], 0.4)
+    p = _scenario_with(tmp_path, xs)
+    with pytest.raises(ConfigError) as e:
+        load_scenario_config(p)
+    assert "obstacles[5077]" in str(e.value) and "obstacles[5076]" in str(e.value)
