@@ -45,6 +45,7 @@ test-all: $(STAMP)
 
 bench: $(TABLES) $(AUV_TABLES)
 	$(BIN)/python benchmarks/bench_online.py --tables $(TABLES) --auv $(AUV_TABLES)
+	$(BIN)/python benchmarks/bench_hybrid.py --tables $(TABLES)
 	$(BIN)/python benchmarks/slice_accuracy.py build/lauv.h5
 	$(BIN)/python benchmarks/slice_accuracy.py build/remus100.h5
 	$(BIN)/python benchmarks/bench_offline.py --tables $(TABLES)

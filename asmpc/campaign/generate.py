@@ -34,6 +34,8 @@ def _obstacles(rng, spec: ObstacleSpec, start_rel, margin: float, tol_p: float, 
     L = math.hypot(sx, sy)
     nx, ny = (-sy / L, sx / L) if L > 0 else (0.0, 1.0)
     out = []
+    if spec.placement == "wall":
+        return _wall(rng, spec, count, (sx, sy), (nx, ny), margin, tol_p, fixed_rel)
     for _ in range(count):
         for _try in range(200):
             r = _uniform(rng, spec.radius_m)
@@ -54,6 +56,37 @@ def _obstacles(rng, spec: ObstacleSpec, start_rel, margin: float, tol_p: float, 
             out.append((cx, cy, r))
             break
     return out, count
+
+
+def _wall(rng, spec: ObstacleSpec, count: int, start_rel, normal, margin: float, tol_p: float, fixed_rel):
+    """The circles of a "wall" (ObstacleSpec): across the start→target line at one fraction of
+    ``along``, the first centre at lateral offset ``lateral_m[0]``, neighbours ``gap_m`` apart
+    (at least ``min_gap_m``) until a circle reaches ``lateral_m[1]`` (or ``count`` are drawn). A circle that would come too near
+    the start, the target or a fixed obstacle is left out (its place stays free). Returns
+    (circles, places drawn): a wall complete before ``count`` asks for no more."""
+    sx, sy = start_rel
+    nx, ny = normal
+    L = math.hypot(sx, sy)
+    ux, uy = (-sx / L, -sy / L) if L > 0 else (1.0, 0.0)     # along the start→target line
+    f = _uniform(rng, spec.along)
+    px, py = (1 - f) * sx, (1 - f) * sy
+    lo, hi = spec.lateral_m
+    out, lat, prev_r, places = [], lo, None, 0
+    for _ in range(count):
+        r = _uniform(rng, spec.radius_m)
+        if prev_r is not None:
+            lat += prev_r + max(_uniform(rng, spec.gap_m), spec.min_gap_m) + r
+        places += 1
+        j = float(rng.uniform(-spec.jitter_m, spec.jitter_m)) if spec.jitter_m > 0 else 0.0
+        cx, cy = px + lat * nx + j * ux, py + lat * ny + j * uy
+        prev_r = r
+        if not (math.hypot(cx - sx, cy - sy) < r + margin + spec.clear_m or
+                math.hypot(cx, cy) < r + margin + tol_p + spec.clear_m or
+                any(math.hypot(cx - ox, cy - oy) < r + orad + spec.min_gap_m for ox, oy, orad in out + fixed_rel)):
+            out.append((cx, cy, r))
+        if lat + r >= hi:                 # the wall reaches across the lateral range
+            break
+    return out, places
 
 
 class CampaignError(ValueError):
@@ -101,6 +134,35 @@ def _current(rng, spec: CurrentSpec, base_current):
                                seed=int(rng.integers(2 ** 31)))
 
 
+def run_area(base, T, kind):
+    """The operating area (x_min, x_max, y_min, y_max) of a run of ``kind`` whose target pose is
+    ``T``, or None. The mission's ``[mission] area_m`` is in the world frame of its target; a
+    kind with its own target carries it along: each corner, taken relative to the mission's
+    target pose, is placed relative to ``T``, and the run's area is the axis-aligned box of the
+    four (the same box moved when the headings agree, exact for any multiple of 90°, larger
+    otherwise). A transit kind flies without an area (its legs go in every direction)."""
+    a = getattr(base, "area", None)
+    if a is None or kind.transit is not None:
+        return None
+    B = tuple(float(v) for v in base.target[:3])
+    T = tuple(float(v) for v in T[:3])
+    if T == B:
+        return tuple(map(float, a))
+    c, s = math.cos(B[2]), math.sin(B[2])
+    xs, ys = [], []
+    for x in (a[0], a[1]):
+        for y in (a[2], a[3]):
+            dx, dy = x - B[0], y - B[1]
+            wx, wy, _ = _compose(T, (c * dx + s * dy, -s * dx + c * dy, 0.0))
+            xs.append(wx)
+            ys.append(wy)
+    return (min(xs), max(xs), min(ys), max(ys))
+
+
+def _in_area(p, area, tol=1e-9) -> bool:
+    return area is None or (area[0] - tol <= p[0] <= area[1] + tol and area[2] - tol <= p[1] <= area[3] + tol)
+
+
 def make_run(campaign: Campaign, seed: int, index: int, margin: float, info: dict | None = None):
     """The mission (a :class:`asmpc.config.ScenarioConfig`) of run ``index`` with ``seed``, and
     the name of its kind. ``margin``: the controller's obstacle margin [m]: drawn starts are
@@ -111,12 +173,19 @@ def make_run(campaign: Campaign, seed: int, index: int, margin: float, info: dic
     left out), and for a kind with ``model_error`` e: ``model_error`` and ``model_error_seed``.
 
     A kind's ``model_error`` sets the run's ``plant.model_error`` = e and draws
-    ``plant.model_error_seed`` (the last draw of the run); the plant turns them into factors
-    on its model's perturbable parameters (:func:`asmpc.models.perturb.draw_parameter_scale`:
+    ``plant.model_error_seed`` (the last draw of the run but the sensor seed); the plant turns
+    them into factors on its model's perturbable parameters (:func:`asmpc.models.perturb.draw_parameter_scale`:
     each uniform in [1 - e, 1 + e], a draw that leaves the model invalid redrawn whole from
     the next attempt, at most 100 times), times the mission's own ``plant.parameter_scale``.
     The factors are a function of the run's scenario: ``--run-index`` replays them and reports
-    them as ``plant_parameter_scale``; :func:`run_parameter_scale` gives them for a model."""
+    them as ``plant_parameter_scale``; :func:`run_parameter_scale` gives them for a model.
+
+    The hybrid architecture: the mission's ``[sensor]`` table reaches every run, with its
+    ``seed`` replaced by one drawn from the run's generator (after every other draw, model
+    error included, and only when the mission has a sensor: a campaign's other draws are the
+    same with and without one), so runs see different noise and dropouts; ``info`` then gets
+    ``sensor_seed``. The operating area is :func:`run_area`'s; a start outside it raises
+    :class:`CampaignError` (:func:`campaign_problems` finds it before flying)."""
     base = campaign.base
     ki = campaign.cycle[index % len(campaign.cycle)]
     kind = campaign.kinds[ki]
@@ -137,9 +206,15 @@ def make_run(campaign: Campaign, seed: int, index: int, margin: float, info: dic
             key = f"campaign.kind[{ki}].{'start' if kind.start_ranges is not None else 'starts'}"
             raise CampaignError(campaign.source, key, f"1000 draws found no start at least {kind.min_distance_m} m "
                                 f"from the target and {margin} m (the obstacle margin) clear of the fixed obstacles")
-        start = _compose(T, rel)
+        start = _compose(T, rel) + tuple(base.start[3:])     # AUVs: velocity axes from the mission
     else:
         start = tuple(base.start)
+    area = run_area(base, T, kind)
+    if not _in_area(start, area):
+        raise CampaignError(campaign.source, f"campaign.kind[{ki}].start" if kind.start_ranges is not None else
+                            f"campaign.kind[{ki}].starts" if kind.starts is not None else "mission.start",
+                            f"the start ({start[0]:.6g}, {start[1]:.6g}) is outside the operating area "
+                            f"{list(area)} (mission.area_m)")
     # the start in the target frame (for obstacle placement)
     dx, dy = start[0] - T[0], start[1] - T[1]
     start_rel = (c * dx + s * dy, -s * dx + c * dy)
@@ -165,8 +240,8 @@ def make_run(campaign: Campaign, seed: int, index: int, margin: float, info: dic
     if kind.current is not None:
         extra["current"] = _current(rng, kind.current, getattr(base, "current", None))
     if kind.model_error is not None:
-        # drawn last, so that a kind's other draws do not change with its model error: the
-        # plant draws each perturbable parameter's factor in [1 - e, 1 + e] from this seed
+        # drawn last (but the sensor seed), so that a kind's other draws do not change with its
+        # model error: the plant draws each perturbable parameter's factor in [1 - e, 1 + e] from this seed
         # (asmpc.sim.plant.plant_parameter_scale; the model is the plant's, not known here)
         err_seed = int(rng.integers(2 ** 31))
         extra["plant"] = dataclasses.replace(base.plant, model_error=float(kind.model_error),
@@ -174,6 +249,15 @@ def make_run(campaign: Campaign, seed: int, index: int, margin: float, info: dic
         if info is not None:
             info["model_error"] = float(kind.model_error)
             info["model_error_seed"] = err_seed
+    sensor = getattr(base, "sensor", None)
+    if sensor is not None:
+        # drawn after everything else (model error included): the other draws do not depend on it
+        sensor = dict(sensor, seed=int(rng.integers(2 ** 31)))
+        extra["sensor"] = sensor
+        if info is not None:
+            info["sensor_seed"] = sensor["seed"]
+    if hasattr(base, "area"):
+        extra["area"] = area
     sc = dataclasses.replace(
         base, start=tuple(map(float, start)), target=tuple(map(float, T)),
         obstacles=tuple(Obstacle(float(x), float(y), float(r)) for x, y, r in obstacles), noise=noise,
@@ -213,7 +297,9 @@ def campaign_problems(campaign: Campaign, grid, margin: float) -> list:
     start ranges or start poses outside the value grid (target frame, axes x and y), the
     mission's start outside it or inside a fixed obstacle's margin (kinds without their own
     start), fixed obstacles over a kind's target, and a kind's ``model_error`` outside [0, 1)
-    (the reader refuses it in a file; this catches kinds built in Python)."""
+    (the reader refuses it in a file; this catches kinds built in Python). A kind with
+    ``carrot`` may start beyond the grid (the engine gives the vehicle a carrot on the leg);
+    every start must lie in the run's operating area (:func:`run_area`) when there is one."""
     out = []
     lo, hi = grid.lower, grid.upper
     base = campaign.base
@@ -232,21 +318,34 @@ def campaign_problems(campaign: Campaign, grid, margin: float) -> list:
         T = tuple(kind.target) if kind.target is not None else tuple(base.target)
         fixed = kind.fixed_obstacles if kind.fixed_obstacles is not None else tuple(
             (o.x, o.y, o.radius) for o in base.obstacles)
+        far = bool(getattr(kind, "carrot", False))   # starts beyond the grid: flown by carrot
+        area = run_area(base, T, kind)
         if kind.start_ranges is not None:
             (x0, x1), (y0, y1) = kind.start_ranges[0], kind.start_ranges[1]
-            if outside(x0, y0) or outside(x1, y1):
+            if not far and (outside(x0, y0) or outside(x1, y1)):
                 out.append((f"{key}.start", f"start ranges x {[x0, x1]}, y {[y0, y1]} (target frame) leave the "
-                            f"tables' grid [{lo[0]}, {hi[0]}] x [{lo[1]}, {hi[1]}]"))
+                            f"tables' grid [{lo[0]}, {hi[0]}] x [{lo[1]}, {hi[1]}] (kind.carrot = true flies "
+                            "far starts by carrot)"))
+            bad = [(x, y) for x in (x0, x1) for y in (y0, y1) if not _in_area(_compose(T, (x, y, 0.0)), area)]
+            if bad:
+                out.append((f"{key}.start", f"start ranges x {[x0, x1]}, y {[y0, y1]} (target frame) leave the "
+                            f"operating area {list(area)} (mission.area_m)"))
         elif kind.starts is not None:
             for i, p in enumerate(kind.starts):
-                if outside(p[0], p[1]):
+                if not far and outside(p[0], p[1]):
                     out.append((f"{key}.starts[{i}]", f"start {list(p)} (target frame) is outside the tables' grid "
                                 f"[{lo[0]}, {hi[0]}] x [{lo[1]}, {hi[1]}]"))
+                if not _in_area(_compose(T, (p[0], p[1], 0.0)), area):
+                    out.append((f"{key}.starts[{i}]", f"start {list(p)} (target frame) is outside the operating "
+                                f"area {list(area)} (mission.area_m)"))
         else:
             c, s = math.cos(T[2]), math.sin(T[2])
             dx, dy = base.start[0] - T[0], base.start[1] - T[1]
-            if outside(c * dx + s * dy, -s * dx + c * dy):
+            if not far and outside(c * dx + s * dy, -s * dx + c * dy):
                 out.append(("mission.start", f"the start is outside the tables' grid relative to the target of {key}"))
+            if not _in_area(base.start, area):
+                out.append(("mission.start", f"the start is outside the operating area {list(area)} of {key} "
+                            "(mission.area_m, moved with the kind's target)"))
             for i, (ox, oy, r) in enumerate(fixed):
                 d = math.hypot(base.start[0] - ox, base.start[1] - oy)
                 if d < r + margin:

@@ -59,7 +59,49 @@ def fly_run(config_path, tables_path, campaign_path, seed: int, index: int, cont
     one_leg = len(getattr(sc, "waypoints", ()) or ()) <= 1
     out = result_dict(index, kind, sc, res, dubins_time_s(cfg.model, sc.start, sc.target) if one_leg else None)
     out.setdefault("mode", getattr(ctl, "mode", "as"))
+    out.update(passability_fields(sc, ctl.obstacle_margin_m))
     out.update(info)
+    return out
+
+
+def keep_distance_m(sc, margin: float) -> float:
+    """The distance [m] a vehicle flying ``sc`` keeps from obstacles: the larger of the
+    sensor's ``safety_distance_m`` (the margin when not given, as asmpc.sim.hybrid does) and
+    the controller's obstacle ``margin``."""
+    sensor = getattr(sc, "sensor", None) or {}
+    ds = sensor.get("safety_distance_m")
+    return max(float(margin if ds is None else ds), float(margin))
+
+
+def passability_fields(sc, margin: float) -> dict:
+    """Whether run ``sc``'s field has a passage (asmpc.campaign.passability): ``passable``
+    (every leg, start → waypoints → target, connected at the keep distance ``keep_m`` inside
+    the run's operating area, or the field's bounding box without one), ``passage_clearance_m``
+    (the widest passage's clearance [m] over the legs' narrowest, to keep/20, capped at 3 ×
+    keep; None without obstacles) and ``passability`` (why, from the first leg that fails:
+    "connected", "no passage", "start blocked", "target blocked", ...)."""
+    from asmpc.campaign.passability import check, passage_clearance
+    keep = keep_distance_m(sc, margin)
+    obs = [(o.x, o.y, o.radius) for o in sc.obstacles]
+    out = {"keep_m": keep, "passable": True, "passage_clearance_m": None, "passability": "connected"}
+    if not obs:
+        return out
+    area = getattr(sc, "area", None)
+    wps = getattr(sc, "waypoints", ()) or ()
+    legs, a = [], (float(sc.start[0]), float(sc.start[1]))
+    for w in wps or ((sc.target[0], sc.target[1], sc.position_tolerance_m),):
+        b = (float(w.x), float(w.y), float(w.tolerance_m)) if hasattr(w, "x") else tuple(map(float, w))
+        legs.append((a, b[:2], b[2]))
+        a = b[:2]
+    res = keep / 10.0 if keep > 0 else None
+    clear = math.inf
+    for p, q, tol in legs:
+        c = check(p, q, obs, keep, area, resolution_m=res, target_tolerance_m=tol)
+        if out["passable"] and not c.passable:
+            out["passable"], out["passability"] = False, c.reason
+        clear = min(clear, passage_clearance(p, q, obs, area, tol_m=max(keep, 0.05) / 20.0, upper_m=3.0 * keep if
+                                             keep > 0 else None, resolution_m=res, target_tolerance_m=tol))
+    out["passage_clearance_m"] = float(clear) if math.isfinite(clear) else None
     return out
 
 
@@ -107,7 +149,24 @@ def result_dict(index, kind, sc, res, dubins_s) -> dict:
         "plant_parameter_scale": getattr(res, "plant_parameter_scale", None) or None,   # model-error runs
         "ras_corrections": int(getattr(res, "corrections", 0)),
         **_gamma_fields(res),
+        **_hybrid_fields(res),
     }
+
+
+def _hybrid_fields(res) -> dict:
+    """The hybrid architecture's outcome (``MissionResult.hybrid``; None in every field without
+    ``[sensor]`` automata): ``final_mode``, ``safety_distance_m``, the manager's ``sweep_us``
+    and the automata's ``hybrid_us`` {p50, p99, p999, max} of the run, ``crossover_steps``,
+    ``supervisor_places`` (the supervisor's places in order) and ``transitions`` (how many)."""
+    h = getattr(res, "hybrid", None)
+    if not isinstance(h, dict):
+        return {"final_mode": None, "safety_distance_m": None, "sweep_us": None, "hybrid_us": None,
+                "crossover_steps": None, "supervisor_places": None, "transitions": None}
+    return {"final_mode": h.get("final_mode"), "safety_distance_m": float(h["safety_distance_m"]),
+            "sweep_us": dict(h.get("sweep_us") or {}) or None, "hybrid_us": dict(h.get("hybrid_us") or {}) or None,
+            "crossover_steps": int(h.get("crossover_steps", 0)),
+            "supervisor_places": list((h.get("places") or {}).get("supervisor", [])),
+            "transitions": len(h.get("transitions") or ())}
 
 
 def _gamma_fields(res) -> dict:
@@ -251,10 +310,52 @@ def _gamma_summary(rs) -> dict | None:
     return {"p50": p50["p50"], "p95": p95["p95"], "max": mx["max"], "n": len(per), "over": "runs"}
 
 
+def _runs_pct(rs, key) -> dict | None:
+    """{p50, p99, max, n, over = "runs"} of the runs' own time summaries ``key`` (p50: median of
+    their p50; p99: the 99th percentile of their p99; max: the largest max), or None."""
+    per = [r[key] for r in rs if isinstance(r.get(key), dict) and r[key].get("p50") is not None]
+    if not per:
+        return None
+    return {"p50": _pct([d["p50"] for d in per], (50,))["p50"], "p99": _pct([d["p99"] for d in per], (99,))["p99"],
+            "max": max(d["max"] for d in per), "n": len(per), "over": "runs"}
+
+
+def _hybrid_block(rs) -> dict:
+    """The hybrid outcome of runs that report a ``final_mode`` ({} when none does):
+    ``final_modes`` {mode: runs}, ``passable_runs``, ``success_rate_passable`` (reached with 0
+    collisions among the passable ones; None without any), ``failed_passable`` (their indices
+    that did not), ``impassable_runs``, ``aborted_impassable`` (impassable runs that ended
+    mission_aborted), ``below_safety_distance`` (indices of runs whose minimum clearance fell
+    below their safety distance d_s), ``sweep_us`` and ``hybrid_us`` over the runs
+    (:func:`_runs_pct`)."""
+    if not any(r.get("final_mode") for r in rs):
+        return {}
+    modes: dict = {}
+    for r in rs:
+        m = r.get("final_mode") or "none"
+        modes[m] = modes.get(m, 0) + 1
+    ok = [r for r in rs if r.get("passable", True)]
+    bad = [r for r in rs if not r.get("passable", True)]
+    return {
+        "final_modes": modes,
+        "passable_runs": len(ok),
+        "success_rate_passable": (sum(not _failed(r) for r in ok) / len(ok)) if ok else None,
+        "failed_passable": [r["index"] for r in ok if _failed(r)],
+        "impassable_runs": len(bad),
+        "aborted_impassable": sum(r.get("final_mode") == "mission_aborted" for r in bad),
+        "below_safety_distance": [r["index"] for r in rs if r.get("min_clearance_m") is not None
+                                  and r.get("safety_distance_m") is not None
+                                  and r["min_clearance_m"] < r["safety_distance_m"]],
+        "sweep_us": _runs_pct(rs, "sweep_us"),
+        "hybrid_us": _runs_pct(rs, "hybrid_us"),
+    }
+
+
 def summarize(records: list, budget_us: float | None = None, seed: int | None = None) -> dict:
     """Campaign statistics (the JSON of ``asmpc-run --monte-carlo``): success rate,
     collisions, clearance, time and cost ratios, step times, statuses, failed run indices,
-    and the same per kind."""
+    with the hybrid architecture (runs with a ``final_mode``) the final modes and the success
+    rate over passable fields (:func:`_hybrid_block`), and the same per kind."""
     def block(rs):
         statuses: dict = {}
         for r in rs:
@@ -292,6 +393,7 @@ def summarize(records: list, budget_us: float | None = None, seed: int | None = 
             "gamma_m": _gamma_summary(rs),
             "statuses": statuses,
             "failed": [r["index"] for r in rs if _failed(r)],
+            **_hybrid_block(rs),
         }
     out = {"seed": seed, "budget_us": budget_us, **block(records)}
     kinds = sorted({r["kind"] for r in records}, key=[r["kind"] for r in records].index)

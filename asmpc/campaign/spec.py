@@ -23,7 +23,12 @@ Range = tuple  # (lo, hi); lo == hi fixes the value
 class ObstacleSpec:
     """Random obstacles of a kind. ``placement`` "line": centres on the straight start→target
     line at a fraction in ``along`` with a lateral offset in ``lateral_m``; "random": uniform
-    in the box around start and target widened by ``box_margin_m``."""
+    in the box around start and target widened by ``box_margin_m``; "wall": a row of circles
+    across the start→target line at a fraction in ``along`` (one draw per run), side by side
+    from lateral offset ``lateral_m[0]`` (the first centre) until a circle reaches
+    ``lateral_m[1]`` or ``count`` circles are drawn, the free space between neighbours drawn
+    from ``gap_m`` (at least ``min_gap_m``), each centre moved along the line by up to
+    ± ``jitter_m``."""
     count: Range = (0, 0)
     radius_m: Range = (0.5, 0.5)
     placement: str = "line"
@@ -32,6 +37,8 @@ class ObstacleSpec:
     box_margin_m: float = 2.0
     min_gap_m: float = 1.0       # free space kept between two obstacles [m]
     clear_m: float = 0.5         # extra clearance of start and target beyond the margin [m]
+    gap_m: Range = (1.0, 1.0)    # "wall": free space between neighbours [m]
+    jitter_m: float = 0.0        # "wall": offset of each centre along the start→target line [m]
 
 
 @dataclass(frozen=True)
@@ -80,6 +87,9 @@ class Kind:
     #: e in [0, 1): the plant's model error, every perturbable model parameter scaled by a factor
     #: uniform in [1 - e, 1 + e] per run (asmpc.models.perturb); None: the mission's [plant]
     model_error: float | None = None
+    #: starts may lie beyond the tables' value grid: the engine flies a carrot on the leg until
+    #: the target is within the grid's range (campaign_problems otherwise refuses such starts)
+    carrot: bool = False
 
 
 @dataclass(frozen=True)
@@ -113,12 +123,14 @@ def _obstacle_spec(r: _Reader) -> ObstacleSpec:
     spec = ObstacleSpec(
         count=(int(count[0]), int(count[1])),
         radius_m=_range(r, "radius_m", [0.5, 0.5], low=0.0),
-        placement=r.string("placement", "line", choices=("line", "random")),
+        placement=r.string("placement", "line", choices=("line", "random", "wall")),
         along=_range(r, "along", [0.25, 0.75], low=0.0),
         lateral_m=_range(r, "lateral_m", [-0.5, 0.5]),
         box_margin_m=float(r.number("box_margin_m", 2.0, low=0)),
         min_gap_m=float(r.number("min_gap_m", 1.0, low=0)),
-        clear_m=float(r.number("clear_m", 0.5, low=0)))
+        clear_m=float(r.number("clear_m", 0.5, low=0)),
+        gap_m=_range(r, "gap_m", [1.0, 1.0], low=0.0),
+        jitter_m=float(r.number("jitter_m", 0.0, low=0, high=MAX_WORLD_M)))
     if spec.radius_m[0] <= 0:
         raise r.error("radius_m", list(spec.radius_m), "radii > 0")
     if spec.along[1] > 1:
@@ -242,8 +254,9 @@ def _kind(r: _Reader, index: int, n: int) -> Kind:
             raise r.error("model_error", error, "a number e >= 0 and < 1 (each perturbable model parameter of the "
                           "plant scaled by a factor uniform in [1 - e, 1 + e])")
         error = float(error)
+    carrot = bool(r.boolean("carrot", False))
     kind = Kind(name, weight, target, ranges, starts, min_d, obstacles, fixed, noise, limit, transit, current,
-                error)
+                error, carrot)
     r.check_unknown()
     return kind
 
