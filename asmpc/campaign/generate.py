@@ -61,8 +61,9 @@ def _obstacles(rng, spec: ObstacleSpec, start_rel, margin: float, tol_p: float, 
 def _wall(rng, spec: ObstacleSpec, count: int, start_rel, normal, margin: float, tol_p: float, fixed_rel):
     """The circles of a "wall" (ObstacleSpec): across the start→target line at one fraction of
     ``along``, the first centre at lateral offset ``lateral_m[0]``, neighbours ``gap_m`` apart
-    (at least ``min_gap_m``) until a circle reaches ``lateral_m[1]`` (or ``count`` are drawn). A circle that would come too near
-    the start, the target or a fixed obstacle is left out (its place stays free). Returns
+    (at least ``min_gap_m``) until a circle reaches ``lateral_m[1]`` (or ``count`` are drawn).
+    A circle that would come too near the start, the target or a fixed obstacle is left out
+    (its place stays free). Returns
     (circles, places drawn): a wall complete before ``count`` asks for no more."""
     sx, sy = start_rel
     nx, ny = normal
@@ -174,8 +175,8 @@ def make_run(campaign: Campaign, seed: int, index: int, margin: float, info: dic
 
     A kind's ``model_error`` sets the run's ``plant.model_error`` = e and draws
     ``plant.model_error_seed`` (the last draw of the run but the sensor seed); the plant turns
-    them into factors on its model's perturbable parameters (:func:`asmpc.models.perturb.draw_parameter_scale`:
-    each uniform in [1 - e, 1 + e], a draw that leaves the model invalid redrawn whole from
+    them into factors on its model's perturbable parameters
+    (:func:`asmpc.models.perturb.draw_parameter_scale`: each uniform in [1 - e, 1 + e], a draw that leaves the model invalid redrawn whole from
     the next attempt, at most 100 times), times the mission's own ``plant.parameter_scale``.
     The factors are a function of the run's scenario: ``--run-index`` replays them and reports
     them as ``plant_parameter_scale``; :func:`run_parameter_scale` gives them for a model.
@@ -241,8 +242,8 @@ def make_run(campaign: Campaign, seed: int, index: int, margin: float, info: dic
         extra["current"] = _current(rng, kind.current, getattr(base, "current", None))
     if kind.model_error is not None:
         # drawn last (but the sensor seed), so that a kind's other draws do not change with its
-        # model error: the plant draws each perturbable parameter's factor in [1 - e, 1 + e] from this seed
-        # (asmpc.sim.plant.plant_parameter_scale; the model is the plant's, not known here)
+        # model error: the plant draws each perturbable parameter's factor in [1 - e, 1 + e]
+        # from this seed (asmpc.sim.plant.plant_parameter_scale; the model is the plant's, not known here)
         err_seed = int(rng.integers(2 ** 31))
         extra["plant"] = dataclasses.replace(base.plant, model_error=float(kind.model_error),
                                              model_error_seed=err_seed)
