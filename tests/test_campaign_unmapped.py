@@ -133,7 +133,7 @@ def test_walls_span_the_area_and_the_campaign_knows_which_fields_are_passable():
             for b in obs[j + 1:]:
                 assert math.hypot(a.x - b.x, a.y - b.y) >= a.radius + b.radius + 0.5 - 1e-9
         f = passability_fields(sc, 0.5)
-        assert f["keep_m"] == 0.5 and isinstance(f["passable"], bool)
+        assert f["keep_m"] == pytest.approx(0.5 + 0.1 + 3 * 0.02) and isinstance(f["passable"], bool)
         if kind in seen:
             assert min(o.y - o.radius for o in obs) < sc.area[2] and max(o.y + o.radius for o in obs) > sc.area[3]
             seen[kind].append(f["passable"])
@@ -164,7 +164,7 @@ def test_a_tiny_unmapped_campaign_flies_end_to_end(default_build):
                         progress=False, controller_kwargs={"budget_us": 1e7})
     for r in recs:
         assert r["final_mode"] in ("destination_reached", "mission_aborted", "mission_failed")
-        assert isinstance(r["passable"], bool) and r["keep_m"] == 0.5 and r["safety_distance_m"] == 0.3
+        assert isinstance(r["passable"], bool) and r["keep_m"] == pytest.approx(0.66) and r["safety_distance_m"] == 0.3
         assert r["collisions"] == 0 and r["sensor_seed"] is not None
         assert r["sweep_us"]["p99"] is not None and r["supervisor_places"][0] == "normal_mpc"
     s = summarize(recs, 2000.0, 0)

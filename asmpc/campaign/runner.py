@@ -67,10 +67,13 @@ def fly_run(config_path, tables_path, campaign_path, seed: int, index: int, cont
 def keep_distance_m(sc, margin: float) -> float:
     """The distance [m] a vehicle flying ``sc`` keeps from obstacles: the larger of the
     sensor's ``safety_distance_m`` (the margin when not given, as asmpc.sim.hybrid does) and
-    the controller's obstacle ``margin``."""
+    the controller's obstacle ``margin``, plus, with a sensor, the growth of the sensed circles
+    (``circle_pad_m`` + 3 ``noise_std_m``, asmpc/sim/hybrid.py): the vehicle keeps its margin from
+    the obstacle as the sensor can know it, so a gap narrower than that is no passage for it."""
     sensor = getattr(sc, "sensor", None) or {}
     ds = sensor.get("safety_distance_m")
-    return max(float(margin if ds is None else ds), float(margin))
+    pad = (float(sensor.get("circle_pad_m", 0.2)) + 3.0 * float(sensor.get("noise_std_m", 0.0))) if sensor else 0.0
+    return max(float(margin if ds is None else ds), float(margin)) + pad
 
 
 def passability_fields(sc, margin: float) -> dict:
@@ -381,7 +384,7 @@ def summarize(records: list, budget_us: float | None = None, seed: int | None = 
             "step_us": _pct(us, (50, 99, 99.9)),
             "overruns": sum(r["overruns"] for r in rs),
             "obstacles_not_placed": sum(r.get("obstacles_requested", 0) - r.get("obstacles_placed", 0) for r in rs),
-            "stopped_by_wall_clock": [r["index"] for r in rs if r.get("stop_reason")],
+            "stopped_by_wall_clock": [r["index"] for r in rs if (r.get("stop_reason") or "").startswith("wall-clock")],
             "margin_relaxed_steps": sum(r["margin_relaxed_steps"] for r in rs),
             "leg_time_ratio": {"reference": "leg length / nominal speed",
                                **_pct([x for r in rs for x in r.get("leg_time_ratio", [])], (50, 90))},

@@ -57,14 +57,19 @@ class ContourMap:
     ``link_m``: returns closer than this belong to the same obstacle [m] (choose it above
     the spacing of neighbouring beams at the ranges of interest, below the gap between
     obstacles); ``resolution_m``: returns are thinned to one per grid cell of this size,
-    the latest kept [m]; ``fixed_tol_m``: extreme points that moved less than this count as
-    fixed (:meth:`fixed_s`)."""
+    the latest kept [m]; ``fixed_tol_m``: extreme points that moved less than this, plus
+    ``angular_tol_rad`` times their range from the viewpoint, count as fixed (:meth:`fixed_s`)."""
 
-    def __init__(self, link_m: float = 1.0, resolution_m: float = 0.1, fixed_tol_m: float = 0.5):
+    def __init__(self, link_m: float = 1.0, resolution_m: float = 0.1, fixed_tol_m: float = 0.5,
+                 angular_tol_rad: float = 0.0):
         for name, v in (("link_m", link_m), ("resolution_m", resolution_m), ("fixed_tol_m", fixed_tol_m)):
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"contour map: {name} = {v!r}: expected a finite number > 0 [m]")
         self.link_m, self.resolution_m, self.fixed_tol_m = float(link_m), float(resolution_m), float(fixed_tol_m)
+        if not (math.isfinite(angular_tol_rad) and angular_tol_rad >= 0):
+            raise ValueError(f"contour map: angular_tol_rad = {angular_tol_rad!r}: expected a finite number >= 0 [rad]")
+        self.angular_tol_rad = float(angular_tol_rad)
+        self._view = (0.0, 0.0)
         self._cells: dict = {}                 # grid cell -> (x, y), insertion-ordered
         self._extremes: Optional[list] = None  # extremes at the last update
         self._fixed_since: Optional[float] = None
@@ -100,6 +105,7 @@ class ContourMap:
         self.add(returns)
         self.updates += 1
         cs = self.contours(viewpoint)
+        self._view = (float(viewpoint[0]), float(viewpoint[1]))
         ext = [(c.right, c.left) for c in cs]
         if self._extremes is None or not self._same(self._extremes, ext):
             self._fixed_since = float(t)
@@ -117,10 +123,11 @@ class ContourMap:
     def _same(self, a: list, b: list) -> bool:
         if len(a) != len(b):
             return False
-        tol2 = self.fixed_tol_m ** 2
+        vx, vy = self._view
         for (ra, la), (rb, lb) in zip(a, b):
             for p, q in ((ra, rb), (la, lb)):
-                if (p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2 > tol2:
+                tol = self.fixed_tol_m + self.angular_tol_rad * math.hypot(q[0] - vx, q[1] - vy)
+                if (p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2 > tol * tol:
                     return False
         return True
 

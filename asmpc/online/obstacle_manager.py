@@ -18,17 +18,21 @@ of one full sweep of the forward range sensor, world points [m]):
    * an *outer* extreme (the right side of the rightmost contour in view, the left side of the
      leftmost) is usable when that side is resolved: the sweep's outermost beam on that side
      did not hit the contour (an obstacle wider than the view has no extreme point yet). Its
-     crossover point is the fitted centre pushed out through the extreme to R + margin + d_s;
+     crossover point is the extreme moved square to the line of sight by margin + d_s + pad +
+     one map cell;
    * the *gap* between two neighbouring contours (the left extreme of one, the right of the
      next) is usable when it passes the safe-passage test of Fig. 6.7
      (:func:`~asmpc.online.passage.safe_passage`, d_s the safety distance, obstacle 1 the one
      nearer the vehicle; P_L the far point the range finder sees along the line from the
      vehicle through the gap's middle: the range of the beam nearest that bearing in this sweep,
      or the sensor's maximum range when that beam returned nothing; a beam stopped short of the
-     gap means no passage) *and* the gap between the fitted circles exceeds 2 max(d_s, margin) — the
-     formula as written does not involve the gap's width (docs/hybrid.md). Its crossover point
-     is the middle of the gap;
-   * a crossover point closer than max(d_s, margin) to a contour's solid, or outside the
+     gap means no passage) *and* the gap between the two sides exceeds 2 max(d_s, margin) — the
+     formula as written does not involve the gap's width (docs/hybrid.md). A side is the
+     contour's circle, or for a chain the arc circle of its points near the facing extreme (the
+     obstacle at that end, unseen flank included), else the chain's enclosing circle. Its
+     crossover point is the middle of the two facing extremes;
+   * an outer crossover point closer than margin + d_s to another contour's solid (a gap's
+     middle: closer than max(d_s, margin)), or one outside the
      mission's operating area (``[mission] area_m``) when one is given, is dropped.
 
 The automata's context (:meth:`context`): an obstacle is present while the latest sweep
@@ -36,11 +40,15 @@ returned something; ``time_in_range_s`` counts from the first sweep of the prese
 sweeps with returns, ``time_clear_s`` from the last sweep that returned something (from 0 if
 none ever did). ``contour_time_s`` counts from the "obstacle in range" event while the
 manager reads the contour. ``contour_detected`` holds once the contours' extreme points have
-stayed fixed (within the map's ``fixed_tol_m``) over one sweep period — two sweeps agree — and
-stays latched until the obstacle is overcome. ``crossover_points`` is the number of usable
-candidates of the latest sweep with a contour in view; while avoiding (Update Obs. Contour) the
-chosen crossover point counts as one more as long as it keeps max(d_s, margin) from every contour, so that an
-obstacle passing out of the aperture is not taken for one without crossover points; and an
+stayed fixed over one sweep period — two sweeps agree, within the map's ``fixed_tol_m`` plus two
+beam spacings of arc at the point's range (the extreme return of a far obstacle jumps by a beam
+when one drops out) — and stays latched until the obstacle is overcome. ``crossover_points`` is
+the number of usable candidates: those of the latest sweep with a contour in view, and those of
+the sweeps of the last 3 T_rd not replaced since and still usable (the thesis fixes crossover
+points for 3 T_rd; a vehicle turning in Explore loses part of a wide obstacle from its view);
+while avoiding (Update Obs. Contour) the chosen crossover point counts as one more as long as
+it keeps max(d_s, margin) from every contour, so that an obstacle passing out of the aperture
+is not taken for one without crossover points; and an
 open straight line from the vehicle to the target (clear of every circle by max(d_s, margin))
 counts as one, in both places.
 
@@ -68,6 +76,8 @@ from asmpc.online.contour_circles import arc_residual, contour_circle, fit_circl
 from asmpc.online.contours import ContourMap, RangeReturn
 from asmpc.online.passage import safe_passage
 
+#: candidates are remembered for this many sweep periods (thesis: crossover points fixed for 3 T_rd)
+MEMORY_SWEEPS = 3
 #: another candidate must be cheaper by this fraction to replace the chosen crossover point
 SWITCH_FRACTION = 0.10
 
@@ -146,11 +156,13 @@ class ObstacleManager:
 
     def __init__(self, config: ManagerConfig):
         self.config = c = config
-        self.map = ContourMap(link_m=c.link, resolution_m=c.resolution_m)
+        beam = 2.0 * c.aperture_rad / max(c.rays - 1, 1)
+        self.map = ContourMap(link_m=c.link, resolution_m=c.resolution_m, angular_tol_rad=2.0 * beam)
         self.shapes: list = []               # Shape per contour
         self.circles: list = []              # (x, y, r) [m] of the circle contours: what the step masks
         self.polylines: list = []            # (m, 2) [m] of the chain contours: masked as chains
-        self.candidates: list = []           # usable Crossover s of the latest sweep with a contour in view
+        self.candidates: list = []           # usable Crossover s (remembered for MEMORY_SWEEPS T_rd)
+        self._memory: list = []              # (t_s, Crossover) of the recent sweeps
         self.sweeps = 0
         self._first_seen: Optional[float] = None
         self._last_seen: Optional[float] = None
@@ -183,7 +195,7 @@ class ObstacleManager:
                 self._first_seen = float(t)
             self._present, self._last_seen = True, float(t)
         else:
-            self._present = False
+            self._present = False              # nothing new learned: the candidates stay
             return
         # the contours in view: those holding a return of this sweep
         pts = np.array([r.point for r in rets], float)
@@ -198,7 +210,21 @@ class ObstacleManager:
                 b = bear[mine]
                 view.append((sh, bool((b <= -self._edge).any()), bool((b >= self._edge).any())))
         if view:
-            self.candidates = self._usable(view, pose, bear, np.array([r.range_m for r in rets], float))
+            fresh = self._usable(view, pose, bear, np.array([r.range_m for r in rets], float))
+            self.candidates = self._remember(fresh, t)
+
+    def _remember(self, fresh, t) -> list:
+        """The usable candidates after a sweep with a contour in view: this sweep's, and those
+        of the last MEMORY_SWEEPS sweep periods that no fresh one replaced (within the link distance) and that still keep max(d_s,
+        margin) from every contour and lie in the area. A vehicle turning in Explore loses part
+        of a wide obstacle from its ±aperture view; what it saw a sweep ago is still there
+        (the thesis fixes the crossover points for 3 T_rd)."""
+        c = self.config
+        link = c.link
+        old = [(ts, x) for ts, x in self._memory if t - ts <= MEMORY_SWEEPS * c.T_rd_s + 1e-9 and
+               all(math.hypot(x.point[0] - f.point[0], x.point[1] - f.point[1]) >= link for f in fresh)]
+        self._memory = old + [(float(t), f) for f in fresh]
+        return list(fresh) + [x for _, x in old if self._clear(x.point, c.keep_m)]
 
     def _shape(self, contour, pose) -> Optional["Shape"]:
         """A contour as the step will mask it: its Kåsa circle when the contour is an arc of it
@@ -235,29 +261,22 @@ class ObstacleManager:
                 return float(rng[i])
         return c.max_range_m
 
-    def _local(self, sh: "Shape", extreme) -> tuple:
-        """(centre, radius) of a contour's side for the passage test: the circle of a circle
-        contour, the facing extreme point with the pad for a chain."""
+    def _side(self, sh: "Shape", extreme) -> tuple:
+        """The circle (cx, cy, r) [m] standing for a contour's side facing a gap, at its extreme
+        point ``extreme``: a circle contour's own circle; for a chain, the Kåsa circle of its
+        points within 2 link of that extreme when they are an arc of one (the obstacle at that
+        end, its unseen flank included), else the circle that contains the whole chain (no gap
+        is trusted next to a shape nothing is known of)."""
         if sh.kind == "circle":
-            return (sh.circle[0], sh.circle[1]), sh.circle[2]
-        return (float(extreme[0]), float(extreme[1])), self.config.pad_m
-
-    def _gap(self, a: "Shape", b: "Shape") -> float:
-        """The free width [m] between two contours' solids (circles; chains: their points
-        grown by the pad)."""
-        pad = self.config.pad_m
-
-        def pts_circle(pts, circ):
-            return float(np.min(np.hypot(pts[:, 0] - circ[0], pts[:, 1] - circ[1]))) - circ[2] - pad
-        if a.kind == "circle" and b.kind == "circle":
-            return math.hypot(b.circle[0] - a.circle[0], b.circle[1] - a.circle[1]) - a.circle[2] - b.circle[2]
-        if a.kind == "circle":
-            return pts_circle(b.points, a.circle)
-        if b.kind == "circle":
-            return pts_circle(a.points, b.circle)
-        dx = a.points[:, 0:1] - b.points[:, 0]
-        dy = a.points[:, 1:2] - b.points[:, 1]
-        return float(np.sqrt((dx * dx + dy * dy).min())) - 2.0 * pad
+            return sh.circle
+        c = self.config
+        pts = sh.points
+        near = pts[np.hypot(pts[:, 0] - extreme[0], pts[:, 1] - extreme[1]) <= 2.0 * c.link]
+        fit = fit_circle(near) if len(near) >= 5 else None
+        if fit is not None and fit[2] <= MAX_ARC_RADIUS_M and arc_residual(near, fit) <= c.arc_residual_m:
+            reach = float(np.max(np.hypot(near[:, 0] - fit[0], near[:, 1] - fit[1])))
+            return fit[0], fit[1], max(fit[2], reach) + c.pad_m
+        return sh.circle
 
     def _usable(self, view, pose, bear, rng) -> list:
         c = self.config
@@ -269,12 +288,13 @@ class ObstacleManager:
         if not right_edge:
             out.append(Crossover(self._aside(first.contour.right, pv, -1.0, grow + c.pad_m + c.resolution_m), "right", (first,)))
         for (sa, _, _), (sb, _, _) in zip(view[:-1], view[1:]):
-            gap = self._gap(sa, sb)
+            ea, eb = sa.contour.left, sb.contour.right          # the extremes facing the gap
+            (ax, ay, ra), (bx, by, rb) = self._side(sa, ea), self._side(sb, eb)
+            gap = math.hypot(bx - ax, by - ay) - ra - rb
             if gap <= 2.0 * c.keep_m:
                 continue
-            ea, eb = sa.contour.left, sb.contour.right          # the extremes facing the gap
             mx, my = (ea[0] + eb[0]) / 2.0, (ea[1] + eb[1]) / 2.0
-            (ca, ra), (cb, rb) = self._local(sa, ea), self._local(sb, eb)
+            ca, cb = (ax, ay), (bx, by)
             # obstacle 1 is the nearer one; P_L what the range finder sees through the gap
             near_a = math.hypot(ca[0] - pv[0], ca[1] - pv[1]) <= math.hypot(cb[0] - pv[0], cb[1] - pv[1])
             (c1, r1), (c2, r2) = ((ca, ra), (cb, rb)) if near_a else ((cb, rb), (ca, ra))
@@ -296,7 +316,9 @@ class ObstacleManager:
         if not left_edge:
             out.append(Crossover(self._aside(last.contour.left, pv, 1.0, grow + c.pad_m + c.resolution_m), "left", (last,)))
         a = c.area
-        return [x for x in out if self._clear(x.point, c.keep_m) and
+        # an outer point keeps margin + d_s from every other contour too; a gap's middle keeps
+        # half the gap (> max(d_s, margin), tested above)
+        return [x for x in out if self._clear(x.point, grow if x.kind != "gap" else c.keep_m) and
                 (a is None or (a[0] <= x.point[0] <= a[1] and a[2] <= x.point[1] <= a[3]))]
 
     @staticmethod

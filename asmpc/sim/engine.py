@@ -75,6 +75,77 @@ def carrot_point(px, py, ax, ay, bx, by, R):
     return ax + sa * ex, ay + sa * ey, math.atan2(dy, dx)
 
 
+def clear_carrot(c, a, w, obstacles, margin: float, origin=None, reach_m=math.inf) -> tuple:
+    """The carrot ``c`` (x, y, ψ) moved on along its leg ``a`` -> ``w`` until it is outside every
+    circle of ``obstacles`` (x, y, r) grown by ``margin`` [m] (a carrot inside an obstacle pulls
+    the vehicle into it), at most to the waypoint ``w``, and, when that would put it farther than
+    ``reach_m`` from ``origin`` (the vehicle: the value grid's range), moved back instead, to just
+    before the first circle it is in; unchanged without obstacles."""
+    if not obstacles:
+        return c
+    out = _carrot_forward(c, a, w, obstacles, margin)
+    if origin is None or math.hypot(out[0] - origin[0], out[1] - origin[1]) <= reach_m:
+        return out
+    return _carrot_back(c, a, w, obstacles, margin)
+
+
+def _carrot_back(c, a, w, obstacles, margin):
+    ax, ay = float(a[0]), float(a[1])
+    dx, dy = float(w[0]) - ax, float(w[1]) - ay
+    L = math.hypot(dx, dy)
+    if L <= 0:
+        return c
+    ex, ey = dx / L, dy / L
+    s = (c[0] - ax) * ex + (c[1] - ay) * ey
+    x, y = c[0], c[1]
+    for _ in range(64):
+        hit = None
+        for ox, oy, r in obstacles:
+            R = r + margin
+            if (x - ox) ** 2 + (y - oy) ** 2 < R * R:
+                hit = (ox, oy, R)
+                break
+        if hit is None:
+            return (x, y, c[2])
+        ox, oy, R = hit
+        p = (ox - ax) * ex + (oy - ay) * ey
+        q2 = R * R - ((ox - ax) * ey - (oy - ay) * ex) ** 2
+        s = min(s, p - math.sqrt(max(q2, 0.0)) - 1e-6)
+        if s <= 0:
+            return c                          # no clear point before it on the leg: leave it
+        x, y = ax + s * ex, ay + s * ey
+    return (x, y, c[2])
+
+
+def _carrot_forward(c, a, w, obstacles, margin):
+    ax, ay = float(a[0]), float(a[1])
+    dx, dy = float(w[0]) - ax, float(w[1]) - ay
+    L = math.hypot(dx, dy)
+    if L <= 0:
+        return c
+    ex, ey = dx / L, dy / L
+    s = (c[0] - ax) * ex + (c[1] - ay) * ey
+    x, y = c[0], c[1]
+    for _ in range(64):                       # each pass leaves one circle; 64 bounds a crowded leg
+        hit = None
+        for ox, oy, r in obstacles:
+            R = r + margin
+            if (x - ox) ** 2 + (y - oy) ** 2 < R * R:
+                hit = (ox, oy, R)
+                break
+        if hit is None:
+            return (x, y, c[2])
+        ox, oy, R = hit
+        # past the circle along the leg: the far intersection of the leg's line with it
+        p = (ox - ax) * ex + (oy - ay) * ey
+        q2 = R * R - ((ox - ax) * ey - (oy - ay) * ex) ** 2
+        s = max(s, p + math.sqrt(max(q2, 0.0)) + 1e-6)
+        if s >= L:
+            return (float(w[0]), float(w[1]), c[2])
+        x, y = ax + s * ex, ay + s * ey
+    return (x, y, c[2])
+
+
 def segment_distance(px, py, ax, ay, bx, by) -> float:
     """Distance from (px, py) to the segment (ax, ay)-(bx, by)."""
     dx, dy = bx - ax, by - ay
@@ -271,15 +342,16 @@ class Agent:
         return not self.queue
 
     # -- decisions ------------------------------------------------------------------------------
-    def _target(self, x, w=None, leg_start=None):
+    def _target(self, x, w=None, leg_start=None, obstacles=None, count=True):
         w = self.waypoints[self.k] if w is None else w
         if self.range_m is not None and self.range_m > 0 and \
                 math.hypot(w[0] - float(x[self.ix]), w[1] - float(x[self.iy])) > self.range_m:
             ax, ay = self.leg_starts[self.k] if leg_start is None else leg_start
             c = carrot_point(float(x[self.ix]), float(x[self.iy]), ax, ay, w[0], w[1], float(self.carrot_m))
             if c is not None:
-                self.carrot_steps += 1
-                return c
+                self.carrot_steps += int(count)
+                return clear_carrot(c, (ax, ay), w, obstacles, float(getattr(self.controller, "obstacle_margin_m", 0.0)),
+                                    (float(x[self.ix]), float(x[self.iy])), 0.98 * float(self.range_m))
         return (w[0], w[1], w[2])
 
     def _current_estimate(self, x):
@@ -323,10 +395,14 @@ class Agent:
         """The hybrid architecture's decision inputs (asmpc/sim/hybrid.py): sweep, automata,
         the target (the mission's, or the crossover point in Collision Avoidance) and the
         fitted circles."""
-        w = self.waypoints[self.k]
         pose = (float(x[self.ix]), float(x[self.iy]), float(x[self.ipsi]))
         ctl = self.controller
-        goal = (w[0], w[1], w[2])
+        m = self.hybrid.manager
+        self.hybrid.sense(self.t, pose, self.obstacles)      # a sweep due now comes first
+        known = list(m.circles) + [(float(px), float(py), 0.0) for p in m.polylines for px, py in p]
+        # the mission's own target now (the waypoint, or the carrot on its leg, clear of what is
+        # known): what the crossover point replaces, and what its line-of-sight test aims at
+        goal = tuple(self._target(sample, obstacles=known))
 
         def value_at(px, py, psi):
             s = np.array(sample, float)
@@ -335,9 +411,11 @@ class Agent:
         aim, circles, self.polylines = self.hybrid.decide(self.t, pose, goal, self.obstacles, value_at)
         self.sensed = circles
         if aim is goal or tuple(aim) == goal:
-            return self._target(sample), circles
+            return goal, circles
+        known = circles + [(float(px), float(py), 0.0) for p in self.polylines for px, py in p]
         # the crossover point: a waypoint of its own (a carrot on the way to it when far)
-        return self._target(sample, (aim[0], aim[1], aim[2]), (float(sample[self.ix]), float(sample[self.iy]))), circles
+        return self._target(sample, (aim[0], aim[1], aim[2]), (float(sample[self.ix]), float(sample[self.iy])),
+                            obstacles=known, count=False), circles
 
     def decide(self) -> None:
         if self.max_wall_s is not None and time.monotonic() - self.wall0 > self.max_wall_s:
@@ -346,7 +424,9 @@ class Agent:
             return
         x = self.plant.x
         sample = x + self.s_std * self.rng.standard_normal(self.n)
-        target = self._target(sample)      # the carrot from what the vehicle measures, like the controller
+        # the carrot from what the vehicle measures, like the controller (outside the obstacles known)
+        target = None if self.hybrid is not None else \
+            self._target(sample, obstacles=self.all_obstacles if self.sensor_cfg is None else None)
         est = self._current_estimate(x)
         if self.hybrid is not None:
             target, obstacles = self._hybrid_decide(x, sample)

@@ -9,7 +9,7 @@ without automata). Each decision:
    against the true circles (:class:`~asmpc.sim.range_sensor.RangeSensor`), handed to the
    :class:`~asmpc.online.obstacle_manager.ObstacleManager`, and a tick of the automata;
 2. the :class:`~asmpc.online.automata.context.MissionContext` is filled from the manager, the
-   previous decisions' statuses (``feasible`` is False after 2 consecutive decisions in which
+   previous decisions' statuses (``feasible`` is False after a decision in which
    every cloud path entered an obstacle or the vehicle was inside one) and the mission, and the
    :class:`~asmpc.online.automata.system.HybridSystem` ticks;
 3. in Collision Avoidance mode the controller's target is the crossover point chosen by
@@ -41,7 +41,7 @@ from asmpc.sim.range_sensor import RangeSensor, RangeSensorConfig
 #: statuses in which no cloud path kept out of the obstacles
 BLOCKED_STATUSES = ("all_blocked", "inside_obstacle")
 #: consecutive blocked decisions that make "no feasible reach-set trajectory"
-BLOCKED_DECISIONS = 2
+BLOCKED_DECISIONS = 1
 #: [sensor] keys that are not the sensor's own
 HYBRID_KEYS = ("circle_pad_m", "safety_distance_m", "link_m", "hybrid", "contour_resolution_m")
 
