@@ -1,4 +1,4 @@
-"""``python -m asmpc {build,run,inspect} ...``: the three tools as one click group."""
+"""``python -m asmpc {build,run,identify,inspect} ...``: the tools as one click group."""
 
 from __future__ import annotations
 
@@ -12,13 +12,13 @@ def main() -> None:
     import click
 
     from asmpc._version import __version__
-    from asmpc.cli import build_main, run_main
+    from asmpc.cli import build_main, identify_main, run_main
 
     @click.group(context_settings={"help_option_names": ["-h", "--help"]})
     @click.version_option(__version__, prog_name="asmpc")
     def group():
-        """AS-MPC tools: compile tables (build), fly a mission (run), verify and summarise an artifact
-        (inspect). `python -m asmpc COMMAND --help` for each."""
+        """AS-MPC tools: compile tables (build), fly a mission (run), identify a model from a log
+        (identify), verify and summarise an artifact (inspect). `python -m asmpc COMMAND --help` for each."""
 
     @click.command("inspect", context_settings={"ignore_unknown_options": True, "allow_extra_args": True,
                                                 "help_option_names": []}, add_help_option=False)
@@ -30,6 +30,7 @@ def main() -> None:
 
     group.add_command(build_main, "build")
     group.add_command(run_main, "run")
+    group.add_command(identify_main, "identify")
     group.add_command(inspect, "inspect")
     group(prog_name="python -m asmpc")
 

@@ -54,3 +54,9 @@ def run() -> None:
     require_offline("asmpc-run")
     from asmpc.cli import run_main
     _output_guard(run_main)
+
+
+def identify() -> None:
+    require_offline("asmpc-identify")
+    from asmpc.cli import identify_main
+    _output_guard(identify_main)

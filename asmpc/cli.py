@@ -579,7 +579,251 @@ def _campaign_text(s) -> str:
     return "\n".join(lines)
 
 
-if __name__ == "__main__":  # python -m asmpc.cli {build,run,inspect} ...
+def _pairs(opt: str, items, what: str, allowed, numeric: bool) -> dict:
+    """NAME=VALUE options (--known, --column) as a dict; exit 2 naming the option on a bad one."""
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        name, value = name.strip(), value.strip()
+        if not sep or not name or not value:
+            _fail(f"{opt} {item!r}: expected NAME=VALUE")
+        if name not in allowed:
+            _fail(f"{opt} {item!r}: {name!r} is not {what} (one of {', '.join(allowed)})")
+        if name in out:
+            _fail(f"{opt} {item!r}: {name!r} given twice")
+        if numeric:
+            try:
+                v = float(value)
+            except ValueError:
+                v = float("nan")
+            if not (v == v and abs(v) != float("inf")):
+                _fail(f"{opt} {item!r}: {value!r} is not a finite number")
+            out[name] = v
+        else:
+            out[name] = value
+    return out
+
+
+def _positive_option(opt: str, v, allow_zero: bool = False):
+    if v is None:
+        return None
+    if not (v == v and abs(v) != float("inf") and (v >= 0 if allow_zero else v > 0)):
+        _fail(f"{opt} {v}: expected a {'non-negative' if allow_zero else 'positive'}, finite number")
+    return v
+
+
+def _identify_text(res, out, physical) -> str:
+    d = res.as_dict()
+    info = res.info
+    lines = [f"{d['mode']} ({d['equation']}), {'least squares' if d['method'] == 'ls' else 'Kalman filter'} "
+             f"on {info['identification']['rows_used']} rows of {info['log']}",
+             f"{'parameter':<12} {'estimate':>13} {'std error':>11}"]
+    for k, v in d["parameters"].items():
+        lines.append(f"{k:<12} {v:>13.6g} {d['standard_errors'][k]:>11.2g}")
+    js = ", ".join(f"J({k}) = {v:.4f}" for k, v in d["J_per_state"].items())
+    ph = info["prefilter_hz"]
+    lines.append(f"validation (free run, last {1 - info['split']:g} of the record): {js}")
+    lines.append(f"condition number {info['condition_number']:.3g}; prefilter "
+                 f"{'off' if not ph else f'{ph:.3g} Hz'}; {info['discretisation']} rows; "
+                 f"{info['irregular_intervals']} irregular interval(s) skipped")
+    if "kalman" in info:
+        k = info["kalman"]
+        s = k["settled_within_5pct_at_s"]
+        lines.append(f"Kalman filter: q = {k['q']:g}, r = {k['r']:g}, p0 = {k['p0']:g}; within 5 % of its final value "
+                     f"after {'never' if s is None else f'{s:.1f} s'}; max relative difference from least squares "
+                     f"{k['max_rel_diff_from_ls']:.2g}")
+    if "windows" in d:
+        w = d["windows"]
+        lines.append(f"moving windows ({res.options.window_s:g} s, step {res.options.window_s / 2:g} s): {w['count']} "
+                     f"({w['ill_conditioned']} ill-conditioned)")
+        for name, sp in w["spread"].items():
+            lines.append(f"  {name:<12} mean {sp['mean']:.6g}  std {sp['std']:.2g}  [{sp['min']:.6g}, {sp['max']:.6g}]")
+    if physical:
+        lines.append("physical: " + ", ".join(f"{k} = {v:.4g}" for k, v in physical.items()))
+    lines.append(f"wrote {out}")
+    return "\n".join(lines)
+
+
+@click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@click.argument("log", type=click.Path(dir_okay=False))
+@click.option("--mode", required=True, type=click.Choice(["surge", "yaw", "pitch", "heave"]),
+              help="Decoupled model to identify (App. C, C.15-C.18): surge u' = alpha_u u|u| + beta_u n|n| "
+                   "(columns u, n); yaw r' = alpha_r r + beta_r v + gamma_r delta_r (r, v, delta_r; see --yaw-form); "
+                   "pitch q' = alpha_q "
+                   "theta + beta_q q + gamma_q w + epsilon_q delta_s (theta, q, w, delta_s); heave w' = alpha_w w + "
+                   "beta_w q + gamma_w delta_s (w, q, delta_s). Every log also needs t [s].")
+@click.option("--method", default="ls", show_default=True, type=click.Choice(["ls", "kf"]),
+              help="ls: batch least squares (C.22) over the identification part; kf: the Kalman filter on constant "
+                   "parameters over the same rows (converges to the least-squares estimate with q = 0).")
+@click.option("-o", "--output", "output", required=True, type=click.Path(dir_okay=False),
+              help="PARAMS.toml to write (atomically): [parameters] under the thesis's names, [standard_errors], "
+                   "[fit] (J), [source], [windows], [physical]. Use it with model.parameters_file in a vehicle config.")
+@click.option("--yaw-form", default="thesis", show_default=True, type=click.Choice(["thesis", "lauv"]),
+              help="Yaw only. thesis: (C.18), needs sway v. lauv: r' = alpha_r r + beta_r u|u| delta_r, this repo's "
+                   "LAUV model (columns r, u, delta_r): a log of that plant has v = 0 and cannot give the thesis form.")
+@click.option("--split", default=0.5, show_default=True, type=float,
+              help="Fraction of the record (by time) that identifies; the rest validates (free-run simulation, J).")
+@click.option("--window-s", type=float, default=None,
+              help="Also least squares over moving windows of this many seconds (step half a window): their estimates "
+                   "and spread are reported (JSON: windows; TOML: [windows]).")
+@click.option("--plot", type=click.Path(dir_okay=False), default=None,
+              help="Write a PNG of the measured vs simulated states on the validation part.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object on stdout.")
+@click.option("--discretisation", default="trapezoid", show_default=True, type=click.Choice(["trapezoid", "euler"]),
+              help="Rows y_k = (x_{k+1} - x_k)/Ts_k against H_k: trapezoid (states averaged over the interval, inputs "
+                   "held; no noise bias, O(Ts^2)) or euler (the thesis's (C.26)-(C.28), H at sample k).")
+@click.option("--filter-hz", default="auto", show_default=True,
+              help="Zero-phase low-pass applied alike to y and H (keeps y = H theta): 'auto' (5/(2 pi tau) from a "
+                   "first pass), a cut-off in Hz, or 0 for none.")
+@click.option("--max-condition", type=float, default=1000.0, show_default=True,
+              help="Refuse a regressor matrix whose condition number (unit-norm columns) exceeds this.")
+@click.option("--max-rel-stderr", type=float, default=0.10, show_default=True,
+              help="Refuse a parameter whose standard error exceeds this fraction of its value and of the modelled "
+                   "rate (not determined by the data: not enough excitation).")
+@click.option("--known", multiple=True, metavar="NAME=VALUE",
+              help="Hold a parameter at a known value (least squares: its column moves to y; Kalman filter: P(0) "
+                   "entry 0). Repeatable.")
+@click.option("--column", "columns", multiple=True, metavar="NAME=HEADER",
+              help="Read column NAME (t, u, n, r, v, w, q, theta, delta_r, delta_s) from the log's column HEADER, "
+                   "e.g. --column n=propeller. Repeatable.")
+@click.option("--kf-q", type=float, default=0.0, show_default=True,
+              help="Kalman filter process-noise variance per row (0: constant parameters).")
+@click.option("--kf-r", type=float, default=1.0, show_default=True,
+              help="Kalman filter measurement-noise variance (with q = 0 only p0/r matters).")
+@click.option("--kf-p0", type=float, default=1e6, show_default=True,
+              help="Kalman filter initial variance of each unknown parameter (prior 0).")
+@click.option("--mass-kg", type=float, default=None,
+              help="Vehicle mass [kg]: with --diameter-m, adds [physical] (prolate-ellipsoid added mass, Table C.2).")
+@click.option("--length-m", type=float, default=None,
+              help="Vehicle length [m] (reported against the volume-matched ellipsoid; default fin position -L/2).")
+@click.option("--diameter-m", type=float, default=None, help="Hull diameter [m] (ellipsoid b = c = D/2).")
+@click.option("--prop-diameter-m", type=float, default=None, help="Surge: propeller diameter [m], for K_T.")
+@click.option("--rho", type=float, default=1025.0, show_default=True, help="Water density [kg/m^3].")
+@click.option("--speed-mps", type=float, default=None,
+              help="Rated surge speed U0 [m/s]: heave Z_q and the pitch/heave/yaw fin lift slopes.")
+@click.option("--fin-x-m", type=float, default=None, help="Fins' x position [m] (negative: aft; default -length/2).")
+@click.option("--fin-area-m2", type=float, default=None, help="Fin area A_f [m^2], for the fin lift slope dC_f/dalpha.")
+@click.version_option(__version__, prog_name="asmpc-identify")
+def identify_main(log, mode, method, output, yaw_form, split, window_s, plot, as_json, discretisation, filter_hz,
+                  max_condition, max_rel_stderr, known, columns, kf_q, kf_r, kf_p0, mass_kg, length_m, diameter_m,
+                  prop_diameter_m, rho, speed_mps, fin_x_m, fin_area_m2):
+    """Identify a decoupled AUV model (thesis App. C) from the CSV LOG (header row: t and the mode's columns, SI
+    units: m/s, rad/s, rad; n in the propeller's unit). Time need not be uniform (each interval's own Ts; intervals
+    outside [median/3, 3 median] are skipped). Exit 0 on success, 2 on bad input (the file, column, line and
+    reason on stderr). Workflow and output: docs/identification.md."""
+    import json
+
+    from asmpc.ident.identify import Options, identify
+    from asmpc.ident.log import LogError, read_log
+    from asmpc.ident.regressors import mode_spec
+
+    spec = mode_spec(mode, yaw_form)
+    if yaw_form != "thesis" and mode != "yaw":
+        _fail(f"--yaw-form {yaw_form}: applies to --mode yaw only (not --mode {mode})")
+    if not 0.0 < split < 1.0:
+        _fail(f"--split {split}: expected a fraction strictly between 0 and 1")
+    _positive_option("--window-s", window_s)
+    _positive_option("--max-condition", max_condition)
+    _positive_option("--max-rel-stderr", max_rel_stderr)
+    _positive_option("--kf-q", kf_q, allow_zero=True)
+    _positive_option("--kf-r", kf_r)
+    _positive_option("--kf-p0", kf_p0)
+    if filter_hz.strip().lower() == "auto":
+        fhz = "auto"
+    else:
+        try:
+            fhz = float(filter_hz)
+        except ValueError:
+            fhz = float("nan")
+        if not (fhz >= 0 and fhz != float("inf")):
+            _fail(f"--filter-hz {filter_hz!r}: expected 'auto', a cut-off > 0 [Hz] or 0 (no filter)")
+    known_d = _pairs("--known", known, f"a parameter of --mode {mode}" + (f" --yaw-form {yaw_form}" if mode == "yaw"
+                                                                       else ""), spec.parameters, True)
+    if len(known_d) == spec.n_params:
+        _fail(f"--known: every parameter of --mode {mode} is given; nothing is left to identify")
+    colmap = _pairs("--column", columns, f"a column --mode {mode} reads", ("t",) + spec.columns, False)
+    taken = {}
+    for name in ("t",) + spec.columns:
+        header = colmap.get(name, name)
+        if header in taken:
+            _fail(f"--column: {taken[header]!r} and {name!r} would both be read from the log's column {header!r}")
+        taken[header] = name
+    geometry = [mass_kg, diameter_m]
+    want_physical = any(v is not None for v in (mass_kg, diameter_m, length_m, prop_diameter_m, speed_mps,
+                                                fin_x_m, fin_area_m2))
+    if want_physical and any(v is None for v in geometry):
+        _fail("--mass-kg and --diameter-m: both are needed for the physical coefficients "
+              f"(given: mass {mass_kg}, diameter {diameter_m})")
+    geo = dict(mass_kg=mass_kg, diameter_m=diameter_m, length_m=length_m, prop_diameter_m=prop_diameter_m, rho=rho,
+               speed_mps=speed_mps, fin_x_m=fin_x_m, fin_area_m2=fin_area_m2)
+    if want_physical:                       # the geometry is checked before any work
+        from asmpc.ident.physical import PhysicalError, physical_coefficients
+        try:
+            physical_coefficients(mode, spec.form, dict.fromkeys(spec.parameters, 1.0), **geo)
+        except PhysicalError as e:
+            _fail(str(e))
+    _check_outputs([("-o", output), ("--plot", plot)], [("log", log)])
+    if plot and _same_file(output, plot):
+        _fail(f"-o and --plot name the same file {output}")
+    try:
+        lg = read_log(log, [colmap.get(c, c) for c in spec.columns], time=colmap.get("t", "t"),
+                      what=f"--mode {mode}" + (f" --yaw-form {yaw_form}" if mode == "yaw" else "") +
+                           (" (after --column)" if colmap else ""))
+        if colmap:                          # the log's header names -> the model's names
+            from dataclasses import replace
+            inv = {v: k for k, v in colmap.items()}
+            lg = replace(lg, columns={inv.get(k, k): v for k, v in lg.columns.items()})
+        opts = Options(method=method, split=split, window_s=window_s, discretisation=discretisation, filter_hz=fhz,
+                       max_condition=max_condition, max_rel_stderr=max_rel_stderr, known=known_d, kf_q=kf_q,
+                       kf_r=kf_r, kf_p0=kf_p0)
+        res = identify(lg, spec, opts)
+    except LogError as e:
+        hint = ""
+        if e.column == colmap.get("v", "v") and spec.mode == "yaw" and spec.form == "thesis":
+            hint = " (a plant without sway, such as this repo's LAUV model, logs no v: use --yaw-form lauv)"
+        _fail(str(e) + hint)
+    except ValueError as e:                 # ExcitationError; numpy's LinAlgError on a pathological log
+        _fail(f"{log}: {e}")
+    physical = None
+    if want_physical:
+        try:
+            physical = physical_coefficients(mode, spec.form, res.parameters, **geo)
+        except PhysicalError as e:
+            _fail(str(e))
+    if plot:                                # before the TOML: a failure leaves no output behind
+        from asmpc.ident.validate import plot_validation
+        units = {"u": "m/s", "v": "m/s", "w": "m/s", "q": "rad/s", "r": "rad/s", "theta": "rad"}
+        try:
+            plot_validation(res.validation, plot, f"{mode} ({spec.equation}): validation, free run", units)
+        except OSError as e:
+            _fail(f"cannot write {plot}: {e.strerror or e} (--plot)")
+    from asmpc.ident.output import write_result
+    try:
+        write_result(output, res, physical)
+    except OSError as e:
+        _fail(f"cannot write {output}: {e.strerror or e} (-o)")
+    if as_json:
+        d = res.as_dict()
+        d.update({"output": str(output), "plot": plot, "physical": physical})
+        click.echo(json.dumps(_jsonable(d), allow_nan=False))
+    else:
+        click.echo(_identify_text(res, output, physical))
+
+
+def _jsonable(x):
+    """Plain JSON data: numpy scalars as Python numbers, non-finite floats as null."""
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if hasattr(x, "item") and not isinstance(x, (str, bytes)):
+        x = x.item()
+    if isinstance(x, float) and not (x == x and abs(x) != float("inf")):
+        return None
+    return x
+
+
+if __name__ == "__main__":  # python -m asmpc.cli {build,run,inspect,identify} ...
     import sys as _sys
     _cmd = _sys.argv.pop(1) if len(_sys.argv) > 1 else ""
-    {"build": build_main, "run": run_main, "inspect": inspect_main}.get(_cmd, lambda: (print("usage: python -m asmpc.cli build|run|inspect ..."), _sys.exit(2)))()
+    {"build": build_main, "run": run_main, "inspect": inspect_main, "identify": identify_main}.get(_cmd, lambda: (print("usage: python -m asmpc.cli build|run|inspect|identify ..."), _sys.exit(2)))()

@@ -661,6 +661,43 @@ def _constraints(v: "_Reader", n: int, target: TargetConfig, limits):
     return Constraints(tuple(obs), tuple(map(float, lo)) if lo else None, tuple(map(float, hi)) if hi else None)
 
 
+def _parameters_files(m: _Reader, cls) -> dict:
+    """``model.parameters_file``: a path (or a list of paths) to TOML files with a ``[parameters]``
+    table, as ``asmpc-identify`` writes them; relative paths are relative to the config file. Their
+    values are checked against the model's ranges (errors name the parameters file and its key);
+    a later file overrides an earlier one, and ``[model.parameters]`` overrides them all."""
+    raw = m.get("parameters_file", None)
+    if raw is None:
+        return {}
+    paths = raw if isinstance(raw, list) else [raw]
+    if not paths or not all(isinstance(x, str) and x for x in paths):
+        raise m.error("parameters_file", raw, "a path (string) or a list of paths to TOML files with a [parameters] "
+                                              "table (asmpc-identify -o PARAMS.toml)")
+    base = Path(m.source).parent
+    out: dict = {}
+    for x in paths:
+        path = Path(x) if Path(x).is_absolute() else base / x
+        try:
+            src, _, data = _parse_toml(path, None)
+        except ConfigError as e:
+            what = e.expected if e.value == str(path) else f"{e.value}: {e.expected}"
+            raise m.error("parameters_file", raw, f"a readable TOML parameters file ({path}: {what})") from None
+        f = _Reader(data, src)
+        table = f.table("parameters")                   # ConfigError naming the file when absent
+        for k in table.data:
+            if k not in cls.parameter_ranges:
+                close = _did_you_mean(str(k), cls.parameter_ranges)
+                raise ConfigError(src, table.key(str(k)), table.data[k],
+                                  f"a parameter of model {cls.name!r} (" +
+                                  (f"did you mean {close!r}? " if close else "") +
+                                  f"its parameters: {', '.join(cls.parameter_ranges)}; the file is "
+                                  f"model.parameters_file of {m.source})")
+            rng = cls.parameter_ranges[k]
+            out[k] = table.number(k, low=rng.low, high=rng.high, low_open=rng.low_open, integer=rng.integer,
+                                  unit=rng.unit)
+    return out
+
+
 def _model(r: _Reader):
     """[model]: a registered model the runtime can fly, with parameters in the model's ranges."""
     m = r.table("model")
@@ -676,6 +713,8 @@ def _model(r: _Reader):
                       f"(asmpc.offline.ValueProblem, asmpc.verification), not an asmpc-build target")
     p = m.table("parameters", required=False)
     defaults = {f.name: (_MISSING if f.default is MISSING else f.default) for f in fields(cls)}
+    for k, v in _parameters_files(m, cls).items():
+        defaults[k] = v                     # a parameters file's value, unless [model.parameters] gives one
     params = {}
     for k, rng in cls.parameter_ranges.items():
         params[k] = p.number(k, defaults.get(k, _MISSING), low=rng.low, high=rng.high, low_open=rng.low_open,
