@@ -164,3 +164,29 @@ def test_overlap_check_scales_to_many_obstacles(tmp_path):
     with pytest.raises(ConfigError) as e:
         load_scenario_config(p)
     assert "obstacles[5077]" in str(e.value) and "obstacles[5076]" in str(e.value)
+
+
+@pytest.mark.parametrize("name", REACHING + ["no_passage"])
+def test_figure_scenarios_hold_over_sensor_seeds_and_moved_starts(default_build, default_config, name):
+    """Not only the showcase draw: three other sensor seeds and starts moved by up to 0.2 m and
+    0.1 rad (the step's budget lifted so the outcome does not depend on the host's load)."""
+    import dataclasses
+    from asmpc.config import load_scenario_config
+    from asmpc.online import Controller, load_tables
+    from asmpc.sim import run_mission
+    ctl = Controller(load_tables(default_build.path), budget_us=1e7)
+    base = load_scenario_config(EXAMPLES / f"{name}.toml")
+    rng = np.random.default_rng(7)
+    for k in range(3):
+        sc = dataclasses.replace(base, start=(0.0, float(rng.uniform(-0.2, 0.2)), float(rng.uniform(-0.1, 0.1))),
+                                 sensor={**base.sensor, "seed": 200 + k})
+        res = run_mission(ctl, default_config.model, default_config.cost, sc)
+        js = res.to_json_dict()
+        assert res.collisions == 0, (name, k)
+        if name == "no_passage":
+            assert js["final_mode"] == "mission_aborted", (k, js["hybrid"]["places"])
+        else:
+            assert js["final_mode"] == "destination_reached", (name, k, js["stop_reason"])
+            if sc.obstacles:
+                assert js["min_clearance_m"] >= js["safety_distance_m"], (name, k)
+        _check_log(js)

@@ -17,7 +17,10 @@ of one full sweep of the forward range sensor, world points [m]):
 
    * an *outer* extreme (the right side of the rightmost contour in view, the left side of the
      leftmost) is usable when that side is resolved: the sweep's outermost beam on that side
-     did not hit the contour (an obstacle wider than the view has no extreme point yet). Its
+     did not hit the contour (an obstacle wider than the view has no extreme point yet), and
+     the extreme lies nearer than the maximum range less margin + d_s + pad + max(d_s,
+     margin) (beyond, the free beam beside it does not reach where the crossover point
+     would be: a wall may go on out of range). Its
      crossover point is the extreme moved square to the line of sight by margin + d_s + pad +
      one map cell;
    * the *gap* between two neighbouring contours (the left extreme of one, the right of the
@@ -208,7 +211,13 @@ class ObstacleManager:
             mine = (dx * dx + dy * dy).min(axis=1) <= tol2
             if mine.any():
                 b = bear[mine]
-                view.append((sh, bool((b <= -self._edge).any()), bool((b >= self._edge).any())))
+                # a side is unresolved when the outermost beam on it hit this contour, or when
+                # its extreme lies so near the maximum range that the free beam beside it says
+                # nothing about where the crossover point would be (a wall going on out of range)
+                far = c.max_range_m - (c.margin_m + c.safety_distance_m + c.pad_m + c.keep_m)
+                rr = math.hypot(sh.contour.right[0] - pose[0], sh.contour.right[1] - pose[1]) > far
+                rl = math.hypot(sh.contour.left[0] - pose[0], sh.contour.left[1] - pose[1]) > far
+                view.append((sh, bool((b <= -self._edge).any()) or rr, bool((b >= self._edge).any()) or rl))
         if view:
             fresh = self._usable(view, pose, bear, np.array([r.range_m for r in rets], float))
             self.candidates = self._remember(fresh, t)
