@@ -1461,7 +1461,7 @@ def load_scenario_config(path, n_states: int = 3, text: str | None = None, *,
 
 def _overlapping(obstacles) -> tuple | None:
     """The first pair (i, j, distance) of obstacles whose discs overlap (centre distance below
-    the sum of the radii; touching is allowed), or None. A sweep over x sorted by the left edge:
+    the sum of the radii by more than a relative 1e-9: touching, up to round-off, is allowed), or None. A sweep over x sorted by the left edge:
     O(n log n + overlapping candidates)."""
     order = sorted(range(len(obstacles)), key=lambda k: obstacles[k].x - obstacles[k].radius)
     active: list = []
@@ -1472,7 +1472,7 @@ def _overlapping(obstacles) -> tuple | None:
         for a in active:
             p = obstacles[a]
             d = math.hypot(o.x - p.x, o.y - p.y)
-            if d < o.radius + p.radius:
+            if d < (o.radius + p.radius) * (1.0 - 1e-9):      # touching (up to round-off) is allowed
                 i, j = min(a, k), max(a, k)
                 return i, j, d
         active.append(k)

@@ -288,8 +288,11 @@ def mission_problems(sc, margin: float, target_tolerance_m: float) -> list:
                        f"clearance margin ({margin} m)" if d >= o.radius else
                        f"obstacles[{i}]: the start is inside the obstacle")
         dt = math.hypot(sc.target[0] - o.x, sc.target[1] - o.y)
-        if dt <= o.radius + target_tolerance_m:
+        if dt <= o.radius:
             out.append(f"obstacles[{i}]: it covers the target (centre {dt:.2f} m from it, radius {o.radius} m)")
+        elif dt <= o.radius + target_tolerance_m:
+            out.append(f"obstacles[{i}]: its edge is {dt - o.radius:.2f} m from the target, within the target's "
+                       f"position tolerance ({target_tolerance_m} m): the target set is partly inside it")
     return out
 
 

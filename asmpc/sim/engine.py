@@ -525,6 +525,8 @@ class Agent:
             self.clearance = min(self.clearance, dd - r)
             inside = inside or dd < r
         self.collisions += int(inside and not self.inside)
+        if self.sensor_cfg is not None and self.hybrid is None:
+            self._sense(x)                         # [sensor] without automata: one sweep every T_rd too
         if self.hybrid is not None:
             self.hybrid.sense(self.t, (px, py, float(x[self.ipsi])), self.obstacles)
             if self.hybrid.finished:               # aborted on what the sensor showed: stop here

@@ -6,7 +6,7 @@
 sweep is neglected). Each beam returns the exact distance along the ray to the nearest
 circle it meets (ray-circle intersection, 0 if the sensor is inside a circle) when that
 distance is at most ``max_range_m``; the returned range carries Gaussian noise of std
-``noise_std_m`` (clipped at 0), and each hit is lost with probability ``dropout_p``. Noise
+``noise_std_m`` (clipped at 0; a noisy range beyond ``max_range_m`` is dropped), and each hit is lost with probability ``dropout_p``. Noise
 and dropouts come from the sensor's own seeded ``numpy.random.Generator``, which draws the
 same numbers per sweep whatever is hit, so a seed fixes the whole sequence.
 
@@ -136,6 +136,8 @@ class RangeSensor:
         out = []
         for i in np.flatnonzero((true <= c.max_range_m) & keep):
             rng = max(0.0, float(true[i] + noise[i]))
+            if rng > c.max_range_m:
+                continue                        # the sensor reports nothing beyond its range
             a = psi + float(self.bearings[i])
             out.append(RangeReturn(float(self.bearings[i]), rng, (x + rng * math.cos(a), y + rng * math.sin(a)),
                                    float(t)))

@@ -144,6 +144,8 @@ class MissionResult:
             "final_mode": None if self.hybrid is None else self.hybrid["final_mode"],
             "safety_distance_m": None if self.hybrid is None else float(self.hybrid["safety_distance_m"]),
             "transitions": None if self.hybrid is None else list(self.hybrid["transitions"]),
+            "clearance_below_safety_distance": None if self.hybrid is None else
+            bool(math.isfinite(self.min_clearance_m) and self.min_clearance_m < float(self.hybrid["safety_distance_m"])),
             "hybrid": None if self.hybrid is None else {
                 k: v for k, v in self.hybrid.items()
                 if k not in ("final_mode", "safety_distance_m", "transitions", "contours") and not k.startswith("_")},
