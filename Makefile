@@ -37,6 +37,13 @@ demo-auv: $(AUV_TABLES)
 		--tables build/remus100.h5 --plot build/remus100_transit_current.png --json > build/remus100_transit_current.json
 	@echo "build/lauv_transit_current.{json,png}  build/remus100_transit_current.{json,png}"
 
+# issue 12: synthetic LAUV logs under asmpc-identify plan's square waves -> asmpc-identify -> a config with
+# model.parameters_file -> asmpc-build -> the transit flown on the true plant beside build/lauv.h5's;
+# exit 1 if a target is missed (docs/identification.md, "Round trip"). Not part of `make test`.
+.PHONY: identify-demo
+identify-demo: build/lauv.h5 $(STAMP)
+	$(BIN)/python examples/identify_demo.py
+
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
@@ -46,6 +53,7 @@ test-all: $(STAMP)
 bench: $(TABLES) $(AUV_TABLES)
 	$(BIN)/python benchmarks/bench_online.py --tables $(TABLES) --auv $(AUV_TABLES)
 	$(BIN)/python benchmarks/bench_hybrid.py --tables $(TABLES)
+	$(BIN)/python benchmarks/bench_identify.py
 	$(BIN)/python benchmarks/slice_accuracy.py build/lauv.h5
 	$(BIN)/python benchmarks/slice_accuracy.py build/remus100.h5
 	$(BIN)/python benchmarks/bench_offline.py --tables $(TABLES)

@@ -57,6 +57,12 @@ def run() -> None:
 
 
 def identify() -> None:
+    """asmpc-identify LOG.csv ...; ``asmpc-identify plan ...`` writes an excitation plan instead
+    (a log file named plan: ./plan)."""
     require_offline("asmpc-identify")
+    if len(sys.argv) > 1 and sys.argv[1] == "plan":
+        from asmpc.cli import plan_main
+        _output_guard(lambda: plan_main(args=sys.argv[2:], prog_name="asmpc-identify plan"))
+        return
     from asmpc.cli import identify_main
     _output_guard(identify_main)

@@ -58,6 +58,40 @@ def _check_outputs(outputs, inputs):
             _fail(f"cannot write {out}: {e.strerror or e} ({opt})")
 
 
+def _sensor_warnings(sc, ctl) -> list:
+    """What a [sensor] cannot do, said before flying (the mission is flown anyway): a sensor that
+    sees nothing, or not past the cloud's reach plus the clearance it must keep."""
+    se = getattr(sc, "sensor", None)
+    if not se:
+        return []
+    out = []
+    if se.get("dropout_p", 0.0) >= 1.0:
+        out.append("sensor.dropout_p = 1: the sensor never returns anything (the obstacles will not be seen)")
+    if se.get("rays", 91) < 3:
+        out.append(f"sensor.rays = {se['rays']}: fewer than 3 beams cannot outline an obstacle")
+    reach = float(getattr(ctl, "_reach", 0.0)) + float(ctl.obstacle_margin_m)
+    ds = se.get("safety_distance_m")
+    need = reach + float(ctl.obstacle_margin_m if ds is None else ds)
+    if se.get("max_range_m", 20.0) < need:
+        out.append(f"sensor.max_range_m = {se['max_range_m']:g} m is less than the cloud's reach + margin + "
+                   f"safety distance ({need:.2f} m): obstacles are seen too late to keep the safety distance")
+    return out
+
+
+#: image formats --plot writes (matplotlib's, by the file's suffix)
+PLOT_FORMATS = ("png", "pdf", "svg", "svgz", "eps", "ps", "jpg", "jpeg", "tif", "tiff", "webp")
+
+
+def _check_plot_format(plot) -> None:
+    """--plot names a file whose suffix is an image format (checked before any work)."""
+    suffix = Path(plot).suffix.lower().lstrip(".")
+    if not str(plot).strip():
+        _fail("--plot: expected a file name, got an empty string")
+    if suffix not in PLOT_FORMATS:
+        _fail(f"--plot {plot}: the file's suffix says the image format; expected one of "
+              f"{', '.join('.' + f for f in PLOT_FORMATS)}" + (f", got .{suffix}" if suffix else ", got none"))
+
+
 def _config_matches(tables, cfg) -> bool:
     """Same parsed config (canonical form), whatever the comments or number spelling."""
     root = tables.attrs["/"]
@@ -236,6 +270,8 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
         _fail(f"--max-wall-s {max_wall_s}: expected a positive, finite number of seconds")
     _check_outputs([("--log", log_path), ("--plot", plot)],
                    [("config", config), ("scenario", scenario), ("tables", tables_path)])
+    if plot is not None:
+        _check_plot_format(plot)
     if log_path and plot and _same_file(log_path, plot):
         _fail(f"--log and --plot name the same file {log_path}")
     tables = None
@@ -326,6 +362,8 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
                        f"warning: {scenario}: with shear the current grows along {cur.shear_axis}: estimates "
                        f"above {cap:g} m/s are capped for the controller (counted in current_capped_steps)",
                        err=True)
+    for msg in _sensor_warnings(sc, ctl):
+        click.echo(f"warning: {scenario}: {msg}", err=True)
     problems = mission_problems(sc, ctl.obstacle_margin_m, sc.position_tolerance_m)
     if problems:
         _fail(f"{scenario}: {problems[0]} (obstacles are world-frame circles; start outside every obstacle "
@@ -400,6 +438,9 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
                                                                   if out.get("gamma_m") else ""))
         if out.get("final_mode"):
             hy = out["hybrid"]
+            if out.get("clearance_below_safety_distance"):
+                click.echo(f"  WARNING: min clearance {res.min_clearance_m:.3f} m is below the safety distance "
+                           f"{out['safety_distance_m']:g} m")
             click.echo(f"  hybrid: final mode {out['final_mode']}; safety distance {out['safety_distance_m']:g} m; "
                        f"supervisor {' -> '.join(hy['places']['supervisor'])}; {len(hy['sweeps'])} sweeps, "
                        f"{len(hy['crossovers'])} crossover choice(s); sweep µs p99 {_fmt(hy['sweep_us']['p99'], '.0f')}, "
@@ -808,6 +849,127 @@ def identify_main(log, mode, method, output, yaw_form, split, window_s, plot, as
         click.echo(json.dumps(_jsonable(d), allow_nan=False))
     else:
         click.echo(_identify_text(res, output, physical))
+
+
+@click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--mode", required=True, type=click.Choice(["surge", "yaw", "pitch", "heave"]),
+              help="Mode to excite, and so the actuator the schedule drives: surge the propeller (log column n), yaw "
+                   "the rudder (delta_r), pitch and heave the stern planes (delta_s).")
+@click.option("--tau-s", "tau_s", required=True, type=float,
+              help="The mode's first-order time constant tau [s] (e.g. surge 1/(2 |alpha_u| u): about 10 s for the "
+                   "LAUV; yaw 1/|alpha_r|), from a previous log or a guess.")
+@click.option("--range", "range_", required=True, type=float, nargs=2, metavar="LO HI",
+              help="The two levels of the square wave, in the actuator's unit (propeller: the config's unit, e.g. V "
+                   "or rpm; fins: rad). The thesis toggles the propeller between 50 % and 100 % (section C.3).")
+@click.option("-o", "--output", "output", type=click.Path(dir_okay=False), default=None,
+              help="PLAN.csv to write (atomically): header t,<input>, one row per switch (zero-order hold: each "
+                   "value holds until the next row's time), a last row at the end of the record. Default: stdout.")
+@click.option("--toggle-factor", type=float, default=2.0, show_default=True,
+              help="T_f = factor x tau, the hold between toggles, rounded to 0.1 s (the 10 Hz log grid). The thesis "
+                   "asks for 1.5-2 (C.25) and uses 2 (T_f = 20 s for tau_u = 10 s); outside 1.5-2 is a warning.")
+@click.option("--duration-s", type=float, default=None,
+              help="Length of the record [s]; default 20 T_f (10 holds in each half of a --split 0.5 "
+                   "identification); at least 4 T_f.")
+@click.option("--mission", type=click.Path(dir_okay=False), default=None,
+              help="Also write the GoTo waypoint pattern of thesis section C.4 as a mission TOML for asmpc-run: surge "
+                   "a straight line with waypoints 10, 10, 8, 8, 7, 7, 6, 6, 5, 5 m apart; yaw 90-degree turns with "
+                   "legs 15, 10, 7, 5, 4, 3 m, each four times (surge and yaw only).")
+@click.option("--config", "config", type=click.Path(dir_okay=False), default=None,
+              help="Vehicle config (TOML): the range is checked against its model's actuator bounds, and the "
+                   "mission's start state follows its model (default: the LAUV's x, y, psi, u, r).")
+@click.option("--repeats", type=int, default=None,
+              help="--mission: fly the section C.4 pattern this many times (1..100; default 1).")
+@click.option("--turn", type=click.Choice(["alternate", "left", "right"]), default=None,
+              help="--mission --mode yaw: which way the squares turn; alternate (the default) turns one group of four "
+                   "left, the next right (both rudder signs; the thesis does not say).")
+@click.option("--tolerance-m", type=float, default=None,
+              help="--mission: every waypoint's tolerance [m]; default the --config's target.position_tolerance_m "
+                   "(2.5 m without --config), at most half the shortest leg (surge 2.5 m, yaw 1.5 m).")
+@click.option("--json", "as_json", is_flag=True, help="Print the plan's summary as one JSON object (needs -o).")
+@click.version_option(__version__, prog_name="asmpc-identify plan")
+def plan_main(mode, tau_s, range_, output, toggle_factor, duration_s, mission, config, repeats, turn, tolerance_m,
+              as_json):
+    """Write an excitation plan for identification (thesis App. C, sections C.3-C.4): a square wave on the mode's
+    actuator between LO and HI, starting at HI and toggling every T_f = toggle-factor x tau, as CSV (t, input),
+    and with --mission the section C.4 GoTo waypoint pattern as a mission TOML. Log the vehicle under it, then
+    identify: asmpc-identify LOG.csv --mode MODE -o PARAMS.toml. Exit 0 on success, 2 on bad input (the option
+    and the reason on stderr). Docs: docs/identification.md, "Excitation plans"."""
+    import json
+
+    from asmpc.ident.plan import TOGGLE_FACTOR_RANGE, PlanError, check_range, excitation_plan, mission_toml
+    lo, hi = range_
+    if as_json and output is None:
+        _fail("--json: needs -o PLAN.csv (without -o the schedule itself goes to stdout)")
+    if mission is not None and mode not in ("surge", "yaw"):
+        _fail(f"--mission {mission}: thesis section C.4 gives GoTo patterns for surge and yaw only, and a mission "
+              f"file here has no depth (--mode {mode}: write the schedule with -o and fly it on the vehicle's own "
+              "depth plan)")
+    for opt, given in (("--repeats", repeats), ("--turn", turn), ("--tolerance-m", tolerance_m)):
+        if given is not None and mission is None:
+            _fail(f"{opt} {given}: applies to the waypoint pattern, give --mission MISSION.toml")
+    if turn is not None and mode != "yaw":
+        _fail(f"--turn {turn}: applies to --mode yaw only (the surge pattern is a straight line)")
+    repeats, turn = (1 if repeats is None else repeats), (turn or "alternate")
+    if output and mission and _same_file(output, mission):
+        _fail(f"-o and --mission name the same file {output}")
+    model, target_tol = None, 2.5
+    if config is not None:
+        try:
+            cfg = load_vehicle_config(config)
+        except ConfigError as e:
+            _fail(f"{e} (--config)")
+        model = cfg.model
+        if cfg.target.kind == "pose":
+            target_tol = cfg.target.position_tolerance_m
+    try:
+        plan = excitation_plan(mode, tau_s, lo, hi, duration_s=duration_s, toggle_factor=toggle_factor)
+        if model is not None:
+            check_range(mode, lo, hi, model, config)
+        text = mission_toml(plan, model=model, repeats=repeats, turn=turn, tolerance_m=tolerance_m,
+                            schedule_path=output, config_path=config, mission_path=mission,
+                            target_tolerance_m=target_tol) \
+            if mission is not None else None
+    except PlanError as e:
+        _fail(str(e))
+    _check_outputs([("-o", output), ("--mission", mission)], [("config", config)])
+    f_lo, f_hi = TOGGLE_FACTOR_RANGE
+    if not f_lo <= toggle_factor <= f_hi:
+        click.echo(f"warning: --toggle-factor {toggle_factor:g}: outside the thesis's T_f = {f_lo:g}-{f_hi:g} tau "
+                   "(C.25)", err=True)
+    from asmpc.ident.output import atomic_write_text
+    for opt, path, write in (("-o", output, lambda p: plan.write_csv(p)),
+                             ("--mission", mission, lambda p: atomic_write_text(p, text))):
+        if path is not None:
+            try:
+                write(path)
+            except OSError as e:
+                _fail(f"cannot write {path}: {e.strerror or e} ({opt})")
+    half = plan.duration_s / 2
+    summary = (f"{mode} plan: {plan.actuator} ({plan.column}) square wave between {lo:g} and {hi:g}, starting at "
+               f"{hi:g}, toggling every T_f = {plan.toggle_s:g} s ({toggle_factor:g} tau, tau = {tau_s:g} s); "
+               f"{plan.duration_s:g} s, {plan.holds} holds ({half:g} s, {sum(plan.times < half - 1e-9)} holds, "
+               "in the identification half of --split 0.5)")
+    if output is None:
+        click.echo(plan.csv_text(), nl=False)
+        click.echo(summary, err=True)
+        if mission is not None:
+            click.echo(f"wrote {mission}", err=True)
+        return
+    if as_json:
+        d = plan.as_dict()
+        d.update({"output": str(output), "mission": mission})
+        click.echo(json.dumps(_jsonable(d), allow_nan=False))
+        return
+    click.echo(summary)
+    click.echo(f"wrote {output}")
+    if mission is not None:
+        click.echo(f"wrote {mission} (the GoTo pattern of thesis section C.4; asmpc-run CONFIG --scenario {mission})")
+
+
+#: asmpc-identify --help names the plan subcommand (asmpc._entry.identify dispatches `asmpc-identify plan ...`)
+identify_main.epilog = ("Excitation plans: asmpc-identify plan --mode MODE --tau-s TAU --range LO HI [-o PLAN.csv] "
+                        "[--mission MISSION.toml] writes the square-wave input schedule and the section C.4 waypoint "
+                        "pattern to log the vehicle under (asmpc-identify plan --help).")
 
 
 def _jsonable(x):
