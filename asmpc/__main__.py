@@ -30,7 +30,19 @@ def main() -> None:
 
     group.add_command(build_main, "build")
     group.add_command(run_main, "run")
-    group.add_command(identify_main, "identify")
+    @click.command("identify", context_settings={"ignore_unknown_options": True, "allow_extra_args": True,
+                                                 "help_option_names": []}, add_help_option=False)
+    @click.argument("args", nargs=-1, type=click.UNPROCESSED)
+    def identify(args):
+        """Identify a decoupled model from a log, or write an excitation plan (asmpc-identify [plan]; --help)."""
+        from asmpc.cli import plan_main
+        args = list(args)
+        if args and args[0] == "plan":
+            plan_main(args=args[1:], prog_name="python -m asmpc identify plan")
+        else:
+            identify_main(args=args, prog_name="python -m asmpc identify")
+
+    group.add_command(identify, "identify")
     group.add_command(inspect, "inspect")
     group(prog_name="python -m asmpc")
 
