@@ -209,3 +209,20 @@ def test_installed_entry_point_exit_codes(logs, tmp_path):
     r = subprocess.run([exe, bad_log, "--mode", "surge", "-o", tmp_path / "x.toml"], capture_output=True, text=True)
     assert r.returncode == 2 and r.stderr.startswith("error: ") and "missing column n" in r.stderr
     assert "Traceback" not in r.stderr and r.stderr.count("\n") == 1
+
+
+def test_a_tiny_filter_cutoff_is_refused_before_anything_is_allocated(logs, tmp_path):
+    """A stranger's trial: --filter-hz 1e-9 asked numpy for a 79 GiB kernel (a traceback)."""
+    for hz in ("1e-9", "1e-300", "3e-8"):
+        code, out = run(logs["surge_csv"], "--mode", "surge", "-o", tmp_path / "x.toml", "--filter-hz", hz)
+        assert code == 2 and "record too short for a prefilter" in out
+
+
+def test_output_files_follow_the_umask(logs, tmp_path):
+    import os
+    import stat
+    code, out = run(logs["surge_csv"], "--mode", "surge", "-o", tmp_path / "x.toml")
+    assert code == 0, out
+    mask = os.umask(0)
+    os.umask(mask)
+    assert stat.S_IMODE((tmp_path / "x.toml").stat().st_mode) == 0o666 & ~mask

@@ -229,3 +229,13 @@ def test_asmpc_run_flies_the_missions(tmp_path, mode, tau, lo, hi):
                        capture_output=True, text=True)
     d = json.loads(r.stdout)
     assert r.returncode == 0 and d["reached"] and d["waypoints_reached"] == d["n_waypoints"], r.stderr
+
+
+def test_absurd_durations_are_refused_not_written():
+    """A stranger's trial: --duration-s 1e12 never returned (memory grew to 6 GB)."""
+    for args in (("--duration-s", "1e12"), ("--duration-s", "1e300"), ("--tau-s", "1e300")):
+        base = {"--tau-s": "10", "--duration-s": None}
+        base[args[0]] = args[1]
+        opts = [x for k, v in base.items() if v is not None for x in (k, v)]
+        code, out = run("--mode", "surge", "--range", "1.75", "3.5", *opts)
+        assert code == 2 and args[0] in out, out

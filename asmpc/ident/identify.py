@@ -167,6 +167,12 @@ def fit(log: Log, spec: ModeSpec, options: Options = Options()) -> Result:
         cutoff = float(o.filter_hz)
     lag = 0
     if cutoff:
+        from asmpc.ident.prefilter import SIGMA_PER_CUTOFF
+        krows = 2 * math.ceil(4.0 * SIGMA_PER_CUTOFF / cutoff / ts) + 1 if cutoff > 0 else math.inf
+        if not krows <= len(y) // 2:                         # before building the kernel: no huge allocation
+            raise LogError(log.source, f"record too short for a prefilter at {cutoff:g} Hz (a kernel of "
+                                       f"{krows:.3g} rows, {len(y)} rows in the identification part): raise "
+                                       f"--filter-hz or use a longer log")
         kern = gaussian_kernel(cutoff, ts)
         if len(kern) > len(y) // 2:
             raise LogError(log.source, f"record too short for a prefilter at {cutoff:g} Hz (kernel of {len(kern)} "

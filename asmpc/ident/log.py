@@ -159,6 +159,8 @@ def require_length(source, rows: int, duration_s: float, n_params: int, part: st
     need = MIN_ROWS_PER_PARAMETER * n_params
     if rows < need or not duration_s >= MIN_DURATION_S:
         raise LogError(source, f"record too short to identify: the {part} has {rows} usable sample interval"
-                               f"{'s' if rows != 1 else ''} over {duration_s:.3g} s; {n_params} parameters need at "
-                               f"least {need} intervals and {MIN_DURATION_S:g} s (a longer log, or a larger --split)")
+                               f"{'s' if rows != 1 else ''} over {duration_s:.3g} s; {n_params} parameter"
+                               f"{'s need' if n_params != 1 else ' needs'} at least {need} intervals and "
+                               f"{MIN_DURATION_S:g} s (a longer log, or a "
+                               f"{'smaller' if 'validation' in part else 'larger'} --split)")
 

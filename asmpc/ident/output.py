@@ -105,13 +105,22 @@ def write_result(path, result, physical: dict | None = None) -> Path:
     return atomic_write_text(path, text)
 
 
+def publish(tmp, path) -> None:
+    """Move the finished temporary file ``tmp`` onto ``path`` with the permissions a plain
+    ``open(path, "w")`` would give (mkstemp creates 0600; the umask decides, as for any file)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(tmp, 0o666 & ~mask)
+    os.replace(tmp, path)
+
+
 def atomic_write_text(path, text: str) -> Path:
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=str(path.parent))
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             fh.write(text)
-        os.replace(tmp, path)
+        publish(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

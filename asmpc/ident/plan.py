@@ -126,6 +126,11 @@ def _check_mode(mode):
         raise PlanError("--mode", mode, f"expected one of {', '.join(ACTUATORS)}")
 
 
+#: the longest plan written [s], and the most holds in it
+MAX_DURATION_S = 7 * 24 * 3600.0
+MAX_HOLDS = 1_000_000
+
+
 def excitation_plan(mode: str, tau_s: float, lo: float, hi: float, *, duration_s: float | None = None,
                     toggle_factor: float = DEFAULT_TOGGLE_FACTOR) -> Plan:
     """The square wave (C.25) of ``mode``'s actuator between ``lo`` and ``hi``, starting at ``hi``
@@ -135,6 +140,8 @@ def excitation_plan(mode: str, tau_s: float, lo: float, hi: float, *, duration_s
     column, actuator, _ = ACTUATORS[mode]
     if not (_finite(tau_s) and tau_s > 0):
         raise PlanError("--tau-s", tau_s, "expected the mode's time constant τ, a positive, finite number of seconds")
+    if tau_s > MAX_DURATION_S:
+        raise PlanError("--tau-s", tau_s, f"at most {MAX_DURATION_S:g} s")
     if not (_finite(toggle_factor) and toggle_factor > 0):
         raise PlanError("--toggle-factor", toggle_factor, "expected a positive, finite factor (T_f = factor x τ; "
                                                           "the thesis's 1.5-2)")
@@ -154,6 +161,10 @@ def excitation_plan(mode: str, tau_s: float, lo: float, hi: float, *, duration_s
         duration_s = DEFAULT_HOLDS * toggle
     elif not (_finite(duration_s) and duration_s > 0):
         raise PlanError("--duration-s", duration_s, "expected a positive, finite number of seconds")
+    elif duration_s > MAX_DURATION_S:
+        raise PlanError("--duration-s", duration_s, f"at most {MAX_DURATION_S:g} s (a week of excitation)")
+    if duration_s / toggle > MAX_HOLDS:
+        raise PlanError("--duration-s", duration_s, f"at most {MAX_HOLDS} holds of T_f = {toggle:g} s")
     elif duration_s < MIN_HOLDS * toggle - 1e-9:
         raise PlanError("--duration-s", duration_s,
                         f"expected at least {MIN_HOLDS} toggle periods ({MIN_HOLDS} x T_f = {MIN_HOLDS * toggle:g} s): "

@@ -24,11 +24,17 @@ import numpy as np
 SIGMA_PER_CUTOFF = math.sqrt(math.log(2.0)) / (2.0 * math.pi)
 
 
+#: a longer kernel is refused before it is built (a tiny --filter-hz)
+MAX_KERNEL_ROWS = 10_000_000
+
+
 def gaussian_kernel(cutoff_hz: float, ts_s: float) -> np.ndarray:
     """The normalised FIR kernel (odd length, sum 1) of cut-off ``cutoff_hz`` [Hz] at step ``ts_s`` [s]."""
     if not (cutoff_hz > 0 and ts_s > 0):
         raise ValueError(f"cutoff {cutoff_hz!r} Hz, step {ts_s!r} s: expected both > 0")
     sigma = SIGMA_PER_CUTOFF / cutoff_hz / ts_s             # in samples
+    if not sigma < MAX_KERNEL_ROWS:                          # never allocate an absurd kernel
+        raise ValueError(f"cutoff {cutoff_hz!r} Hz at a {ts_s!r} s step: a kernel of more than {MAX_KERNEL_ROWS} rows")
     half = max(1, int(math.ceil(4.0 * sigma)))
     k = np.arange(-half, half + 1, dtype=float)
     w = np.exp(-0.5 * (k / sigma) ** 2)

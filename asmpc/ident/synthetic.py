@@ -33,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
+from asmpc.ident.output import publish
+
 DEG = math.pi / 180.0
 
 #: Table C.3 (the thesis's identified LAUV; α_u with the sign of (C.29))
@@ -87,7 +89,7 @@ class SyntheticLog:
                 w = csv.writer(fh)
                 w.writerow(["t"] + names)
                 w.writerows([[f"{x:.10g}" for x in row] for row in data])
-            os.replace(tmp, path)
+            publish(tmp, path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
             raise

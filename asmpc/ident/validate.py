@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from asmpc.ident.output import publish
+
 SUBSTEPS = 2
 
 
@@ -125,7 +127,7 @@ def plot_validation(v: Validation, path, title: str = "", units=None) -> None:
     os.close(fd)
     try:
         fig.savefig(tmp, dpi=110, format="png")
-        os.replace(tmp, path)
+        publish(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
