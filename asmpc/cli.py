@@ -817,7 +817,13 @@ def identify_main(log, mode, method, output, yaw_form, split, window_s, plot, as
         opts = Options(method=method, split=split, window_s=window_s, discretisation=discretisation, filter_hz=fhz,
                        max_condition=max_condition, max_rel_stderr=max_rel_stderr, known=known_d, kf_q=kf_q,
                        kf_r=kf_r, kf_p0=kf_p0)
-        res = identify(lg, spec, opts)
+        import warnings
+
+        import numpy as np
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            # a degenerate log trips numpy's RuntimeWarnings on the way to the error we give
+            warnings.simplefilter("ignore", RuntimeWarning)
+            res = identify(lg, spec, opts)
     except LogError as e:
         hint = ""
         if e.column == colmap.get("v", "v") and spec.mode == "yaw" and spec.form == "thesis":

@@ -226,3 +226,16 @@ def test_output_files_follow_the_umask(logs, tmp_path):
     mask = os.umask(0)
     os.umask(mask)
     assert stat.S_IMODE((tmp_path / "x.toml").stat().st_mode) == 0o666 & ~mask
+
+
+def test_cells_python_reads_but_a_log_does_not_are_refused(tmp_path):
+    """A stranger's trial: '1_0' was read as 10, a row longer than the header was accepted, and a
+    one-row log printed numpy warnings before its error."""
+    cases = (("t,u,n\n0,1_0,2\n0.1,1,2\n", "not a number: '1_0'"),
+             ("t,u,n\n0,1,2,5\n0.1,1,2\n", "row has 4 fields, the header 3"),
+             ("t,u,n\n0,1,2,\n", "record too short"))
+    for k, (text, words) in enumerate(cases):
+        p = tmp_path / f"l{k}.csv"
+        p.write_text(text)
+        code, out = run(p, "--mode", "surge", "-o", tmp_path / "x.toml")
+        assert code == 2 and words in out and "Warning" not in out, out

@@ -110,6 +110,9 @@ def read_log(path, columns, what: str = "", time: str = "t") -> Log:
         if len(row) < width:
             short = next(c for c in need if idx[c] >= len(row))
             raise LogError(src, f"row has {len(row)} fields, the header {len(header)}", column=short, line=line)
+        if len(row) > len(header) and any(c.strip() for c in row[len(header):]):
+            raise LogError(src, f"row has {len(row)} fields, the header {len(header)} (a shifted or merged row?)",
+                           line=line)
         rows.append(row)
         lines.append(line)
     if not rows:
@@ -118,10 +121,14 @@ def read_log(path, columns, what: str = "", time: str = "t") -> Log:
     for c in need:
         j = idx[c]
         try:
+            if any("_" in r[j] for r in rows):       # Python's float() reads "1_0" as 10; a log does not
+                raise ValueError("underscore")
             vals = np.array([float(r[j]) for r in rows])
         except ValueError:
             for r, ln in zip(rows, lines):
                 try:
+                    if "_" in r[j]:
+                        raise ValueError(r[j])
                     float(r[j])
                 except ValueError:
                     raise LogError(src, f"not a number: {r[j].strip()!r}", column=c, line=ln) from None
