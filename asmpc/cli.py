@@ -676,7 +676,9 @@ def _identify_text(res, out, physical) -> str:
     if "windows" in d:
         w = d["windows"]
         lines.append(f"moving windows ({res.options.window_s:g} s, step {res.options.window_s / 2:g} s): {w['count']} "
-                     f"({w['ill_conditioned']} ill-conditioned)")
+                     f"({w['ill_conditioned']} ill-conditioned)" +
+                     (" -- warning: none fits the identification part (shorten --window-s, or it is below "
+                      "10 rows per parameter)" if not w["count"] else ""))
         for name, sp in w["spread"].items():
             lines.append(f"  {name:<12} mean {sp['mean']:.6g}  std {sp['std']:.2g}  [{sp['min']:.6g}, {sp['max']:.6g}]")
     if physical:
