@@ -176,6 +176,7 @@ class ObstacleManager:
         self.chosen: Optional[Crossover] = None
         self.choices: list = []              # (t_s, x, y, kind) each time a crossover point is chosen
         self._v_cache: dict = {}             # (candidate x, y, target x, y) -> V from the candidate
+        self._chain_pts = np.zeros((0, 2))   # every chain contour's points, for the clearance tests
         half = c.aperture_rad
         self._spacing = 2.0 * half / max(c.rays - 1, 1) if c.rays > 1 else 2.0 * half
         self._edge = half - self._spacing * 0.25 if c.rays > 1 else math.inf
@@ -190,9 +191,7 @@ class ObstacleManager:
         self.shapes = [sh for sh in (self._shape(k, pose) for k in cs) if sh is not None]
         self.circles = [sh.circle for sh in self.shapes if sh.kind == "circle"]
         self.polylines = [sh.points for sh in self.shapes if sh.kind == "chain"]
-        if self.shapes:
-            self._chain_pts = np.vstack([sh.points for sh in self.shapes if sh.kind == "chain"] or [np.zeros((0, 2))])
-            self._circ_arr = np.array(self.circles, float).reshape(-1, 3)
+        self._chain_pts = np.vstack([sh.points for sh in self.shapes if sh.kind == "chain"] or [np.zeros((0, 2))])
         if rets:
             if not self._present:
                 self._first_seen = float(t)
@@ -346,8 +345,8 @@ class ObstacleManager:
         exactly at that distance stays)."""
         if any(math.hypot(p[0] - x, p[1] - y) < r + grow - 1e-9 for x, y, r in self.circles):
             return False
-        ch = getattr(self, "_chain_pts", None)
-        if ch is not None and len(ch):
+        ch = self._chain_pts
+        if len(ch):
             if float(np.min(np.hypot(ch[:, 0] - p[0], ch[:, 1] - p[1]))) < self.config.pad_m + grow - 1e-9:
                 return False
         return True
@@ -437,8 +436,8 @@ class ObstacleManager:
             s = 0.0 if L2 <= 0 else min(max(((x - px) * dx + (y - py) * dy) / L2, 0.0), 1.0)
             if math.hypot(px + s * dx - x, py + s * dy - y) < r + m:
                 return False
-        ch = getattr(self, "_chain_pts", None)
-        if ch is not None and len(ch):
+        ch = self._chain_pts
+        if len(ch):
             s = np.zeros(len(ch)) if L2 <= 0 else np.clip(((ch[:, 0] - px) * dx + (ch[:, 1] - py) * dy) / L2, 0.0, 1.0)
             if float(np.min(np.hypot(px + s * dx - ch[:, 0], py + s * dy - ch[:, 1]))) < self.config.pad_m + m:
                 return False

@@ -83,13 +83,17 @@ def clear_carrot(c, a, w, obstacles, margin: float, origin=None, reach_m=math.in
     before the first circle it is in; unchanged without obstacles."""
     if not obstacles:
         return c
-    out = _carrot_forward(c, a, w, obstacles, margin)
+    out = _slide_carrot(c, a, w, obstacles, margin, forward=True)
     if origin is None or math.hypot(out[0] - origin[0], out[1] - origin[1]) <= reach_m:
         return out
-    return _carrot_back(c, a, w, obstacles, margin)
+    return _slide_carrot(c, a, w, obstacles, margin, forward=False)
 
 
-def _carrot_back(c, a, w, obstacles, margin):
+def _slide_carrot(c, a, w, obstacles, margin, forward: bool):
+    """``c`` moved along the leg ``a`` -> ``w`` out of every circle grown by ``margin``: past each
+    circle it is in (``forward``, at most to ``w``), or to just before it (otherwise; ``c``
+    unchanged when no clear point is left before it). Each pass leaves one circle; 64 bound a
+    crowded leg."""
     ax, ay = float(a[0]), float(a[1])
     dx, dy = float(w[0]) - ax, float(w[1]) - ay
     L = math.hypot(dx, dy)
@@ -108,40 +112,17 @@ def _carrot_back(c, a, w, obstacles, margin):
         if hit is None:
             return (x, y, c[2])
         ox, oy, R = hit
+        # where the leg's line leaves (enters) the circle
         p = (ox - ax) * ex + (oy - ay) * ey
-        q2 = R * R - ((ox - ax) * ey - (oy - ay) * ex) ** 2
-        s = min(s, p - math.sqrt(max(q2, 0.0)) - 1e-6)
-        if s <= 0:
-            return c                          # no clear point before it on the leg: leave it
-        x, y = ax + s * ex, ay + s * ey
-    return (x, y, c[2])
-
-
-def _carrot_forward(c, a, w, obstacles, margin):
-    ax, ay = float(a[0]), float(a[1])
-    dx, dy = float(w[0]) - ax, float(w[1]) - ay
-    L = math.hypot(dx, dy)
-    if L <= 0:
-        return c
-    ex, ey = dx / L, dy / L
-    s = (c[0] - ax) * ex + (c[1] - ay) * ey
-    x, y = c[0], c[1]
-    for _ in range(64):                       # each pass leaves one circle; 64 bounds a crowded leg
-        hit = None
-        for ox, oy, r in obstacles:
-            R = r + margin
-            if (x - ox) ** 2 + (y - oy) ** 2 < R * R:
-                hit = (ox, oy, R)
-                break
-        if hit is None:
-            return (x, y, c[2])
-        ox, oy, R = hit
-        # past the circle along the leg: the far intersection of the leg's line with it
-        p = (ox - ax) * ex + (oy - ay) * ey
-        q2 = R * R - ((ox - ax) * ey - (oy - ay) * ex) ** 2
-        s = max(s, p + math.sqrt(max(q2, 0.0)) + 1e-6)
-        if s >= L:
-            return (float(w[0]), float(w[1]), c[2])
+        half = math.sqrt(max(R * R - ((ox - ax) * ey - (oy - ay) * ex) ** 2, 0.0))
+        if forward:
+            s = max(s, p + half + 1e-6)
+            if s >= L:
+                return (float(w[0]), float(w[1]), c[2])
+        else:
+            s = min(s, p - half - 1e-6)
+            if s <= 0:
+                return c
         x, y = ax + s * ex, ay + s * ey
     return (x, y, c[2])
 

@@ -122,14 +122,6 @@ class HybridRun:
         self._tick(t)
         return True
 
-    @property
-    def last_decision_us(self) -> float:
-        """The time the last decision spent outside the controller's step [µs]: the automata, the
-        crossover choice and a sweep processed at the same instant."""
-        if not self.hybrid_us:
-            return 0.0
-        return self.hybrid_us[-1] + self.coincident_sweep_us[-1]
-
     def decided(self, status: str) -> None:
         """The decision's status: ``feasible`` for the next tick."""
         self.blocked = self.blocked + 1 if status in BLOCKED_STATUSES else 0
