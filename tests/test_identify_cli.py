@@ -145,7 +145,11 @@ def test_constant_input_is_refused_naming_the_input_to_excite(tmp_path):
     # constant stern planes from rest: one transient, theta/w/delta_s nearly collinear
     p = synthetic.pitch_log(stern_range=(0.1, 0.1)).write_csv(tmp_path / "pconst.csv")
     code, text = run(p, "--mode", "pitch", "-o", tmp_path / "o.toml")
-    assert code == 2 and "is not determined by the data" in text and "excite the input delta_s" in text
+    assert code == 2 and "column delta_s (the input)" in text and "excite the input delta_s" in text
+    # heave at a constant stern plane: fitted 10-18 % off before the input check; now refused
+    p = synthetic.heave_log(stern_range=(0.1, 0.1)).write_csv(tmp_path / "hconst.csv")
+    code, text = run(p, "--mode", "heave", "-o", tmp_path / "o.toml")
+    assert code == 2 and "column delta_s (the input)" in text and "excite the input delta_s" in text
     # a propeller that barely moves: the condition number limit
     p = synthetic.surge_log(n_range=(2.9, 3.1)).write_csv(tmp_path / "narrow.csv")
     code, text = run(p, "--mode", "surge", "-o", tmp_path / "o.toml", "--max-condition", "10")
@@ -239,3 +243,12 @@ def test_cells_python_reads_but_a_log_does_not_are_refused(tmp_path):
         p.write_text(text)
         code, out = run(p, "--mode", "surge", "-o", tmp_path / "x.toml")
         assert code == 2 and words in out and "Warning" not in out, out
+
+
+def test_plot_writes_the_format_its_suffix_names_and_refuses_others(logs, tmp_path):
+    out = tmp_path / "o.toml"
+    code, text = run(logs["surge_csv"], "--mode", "surge", "-o", out, "--plot", tmp_path / "v.pdf")
+    assert code == 0, text
+    assert (tmp_path / "v.pdf").read_bytes()[:5] == b"%PDF-"
+    code, text = run(logs["surge_csv"], "--mode", "surge", "-o", tmp_path / "p.toml", "--plot", tmp_path / "v.txt")
+    assert code == 2 and "--plot" in text and ".txt" in text and not (tmp_path / "p.toml").exists()

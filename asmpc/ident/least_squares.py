@@ -11,7 +11,8 @@ would be optimistic by about sqrt(L).
 Excitation, three checks (:class:`ExcitationError` names the regressor and the input to excite):
 
 1. :func:`check_signal`: a regressed state that does not move (std < 1.25 x its sample-to-sample
-   noise: no response), or a regressor's column that is only noise (RMS < 1.25 x that noise).
+   noise: no response), an input held constant (std < 1.25 x its noise: its gain is a constant
+   term), or a regressor's column that is only noise (RMS < 1.25 x that noise).
 2. :func:`check_excitation`: with the columns scaled to unit norm, cond(H) = σ_max/σ_min and the
    variance inflation VIF_j = [(HᵀH)⁻¹]_jj = 1/(1 − R_j²), R_j² the uncentred fit of column j on
    the others. cond > ``limit`` (default 1000) or an all-zero column is refused outright.
@@ -91,6 +92,19 @@ def check_signal(columns, spec) -> None:
             f"response to identify; not enough excitation, excite the input {excite} (a square wave over its range, "
             f"holds of 1.5-2 time constants; docs/identification.md)",
             regressor=spec.output, excite=excite, condition=float("inf"), limit=NOISE_ONLY_RATIO)
+    for a in spec.actuators:
+        # an actuator held constant: its gain is a constant term the state's transient may mimic
+        # (heave at a constant stern plane from rest fits with 10-18 % errors yet passes checks 2-3)
+        u = np.asarray(columns[a], dtype=float)
+        sd, noise = float(np.std(u)), _noise(u)
+        if sd == 0.0 or sd < NOISE_ONLY_RATIO * noise:
+            level = f"is constant ({u[0]:.6g})" if sd == 0.0 else \
+                f"does not vary above its noise (standard deviation {sd:.3g} vs noise about {noise:.3g})"
+            raise ExcitationError(
+                f"column {a} (the input) {level} over the identification part: its gain cannot be told apart "
+                f"from a constant offset; not enough excitation, excite the input {a} (a square wave over its "
+                f"range, holds of 1.5-2 time constants; docs/identification.md)",
+                regressor=a, excite=a, condition=float("inf"), limit=NOISE_ONLY_RATIO)
     for j, srcs in enumerate(spec.sources):
         for c in srcs:
             x = np.asarray(columns[c], dtype=float)

@@ -123,10 +123,11 @@ def plot_validation(v: Validation, path, title: str = "", units=None) -> None:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=str(path.parent))
+    fmt = path.suffix.lower().lstrip(".") or "png"       # the image format the file name says (asmpc-identify checks it)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".{fmt}", dir=str(path.parent))
     os.close(fd)
     try:
-        fig.savefig(tmp, dpi=110, format="png")
+        fig.savefig(tmp, dpi=110, format=fmt)
         publish(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
