@@ -40,6 +40,13 @@ demo-auv: $(AUV_TABLES)
 # issue 12: synthetic LAUV logs under asmpc-identify plan's square waves -> asmpc-identify -> a config with
 # model.parameters_file -> asmpc-build -> the transit flown on the true plant beside build/lauv.h5's;
 # exit 1 if a target is missed (docs/identification.md, "Round trip"). Not part of `make test`.
+# issue 12: the LAUV with its depth channel flies examples/lauv_depth_change.toml (JSON and plot in build/)
+.PHONY: demo-depth
+demo-depth: build/lauv_depth.h5
+	$(BIN)/asmpc-run examples/lauv_depth.toml --scenario examples/lauv_depth_change.toml --tables build/lauv_depth.h5 \
+		--plot build/lauv_depth_change.png --json > build/lauv_depth_change.json
+	@echo "build/lauv_depth_change.{json,png}"
+
 .PHONY: identify-demo
 identify-demo: build/lauv.h5 $(STAMP)
 	$(BIN)/python examples/identify_demo.py
@@ -50,8 +57,9 @@ test: $(STAMP)
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -q -m ''
 
-bench: $(TABLES) $(AUV_TABLES)
+bench: $(TABLES) $(AUV_TABLES) build/lauv_depth.h5
 	$(BIN)/python benchmarks/bench_online.py --tables $(TABLES) --auv $(AUV_TABLES)
+	$(BIN)/python benchmarks/bench_depth.py --tables build/lauv_depth.h5
 	$(BIN)/python benchmarks/bench_hybrid.py --tables $(TABLES)
 	$(BIN)/python benchmarks/bench_identify.py
 	$(BIN)/python benchmarks/slice_accuracy.py build/lauv.h5

@@ -7,6 +7,7 @@ Exit codes: 0 success (asmpc-run: mission reached), 1 mission not reached, 2 bad
 from __future__ import annotations
 
 import csv
+import math
 import os
 import sys
 from pathlib import Path
@@ -364,6 +365,8 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
                        err=True)
     for msg in _sensor_warnings(sc, ctl):
         click.echo(f"warning: {scenario}: {msg}", err=True)
+    for msg in _depth_problems(sc, tables, config, tables_path):
+        _fail(f"{scenario}: {msg}")
     problems = mission_problems(sc, ctl.obstacle_margin_m, sc.position_tolerance_m)
     if problems:
         _fail(f"{scenario}: {problems[0]} (obstacles are world-frame circles; start outside every obstacle "
@@ -445,11 +448,48 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
                        f"supervisor {' -> '.join(hy['places']['supervisor'])}; {len(hy['sweeps'])} sweeps, "
                        f"{len(hy['crossovers'])} crossover choice(s); sweep µs p99 {_fmt(hy['sweep_us']['p99'], '.0f')}, "
                        f"automata µs p99 {_fmt(hy['hybrid_us']['p99'], '.0f')}")
+        dep = out.get("depth")
+        if dep:
+            click.echo(f"  depth: {'held' if dep['held'] else 'NOT held'} within ±{dep['hold_band_m']:g} m after "
+                       f"settling (worst {_fmt(dep['max_error_after_settling_m'], '.3f')} m); settle s " +
+                       ", ".join(_fmt(g['settle_s'], '.1f') for g in dep['targets']) +
+                       f"; max |pitch| {dep['max_abs_pitch_rad']:.3f} / {dep['pitch_max_rad']:.3f} rad, max |stern| "
+                       f"{dep['max_abs_stern_rad']:.3f} / {dep['stern_max_rad']:.3f} rad; samples outside the depth "
+                       f"band {dep['outside_depth_band_samples']}; depth step µs p99 {_fmt(dep['step_us']['p99'], '.0f')}")
         click.echo(f"  tables {tables_path} ({tables.sha256[:12]}…)")
     if out["stop_reason"]:
         why = "" if out.get("final_mode") else " (--max-wall-s)"
         click.echo(f"stopped: {out['stop_reason']}{why}", err=True)
-    sys.exit(0 if res.reached and not res.collisions else 1)     # as a campaign counts a run
+    dep = out.get("depth") or {}
+    broke = dep.get("outside_depth_band_samples", 0) or dep.get("pitch_limit_exceeded_samples", 0)
+    if broke:
+        click.echo(f"depth channel: the depth band or the pitch limit was left on {broke} sample(s)", err=True)
+    sys.exit(0 if res.reached and not res.collisions and not broke else 1)     # as a campaign counts a run
+
+
+def _depth_problems(sc, tables, config, tables_path) -> list:
+    """Why a scenario's [depth] cannot be flown with these tables (exit 2), or []."""
+    dm = getattr(sc, "depth", None)
+    chans = getattr(tables, "channels", None) or {}
+    if dm is None:
+        return []
+    if "depth" not in chans:
+        return [f"[depth]: the tables {tables_path} hold no depth channel; build them from a vehicle config with "
+                f"a [depth] section (e.g. examples/lauv_depth.toml; {config} has none)"]
+    lim = chans["depth"].limits
+    lo, hi = lim.get("depth_min_m", -math.inf), lim.get("depth_max_m", math.inf)
+    out = []
+    if not lo <= dm.start[0] <= hi:
+        out.append(f"depth.start z = {dm.start[0]:g} m: expected a depth within the channel's band "
+                   f"[{lo:g}, {hi:g}] m (depth.limits of the vehicle config)")
+    pm = lim.get("pitch_max_rad", math.inf)
+    if abs(dm.start[1]) > pm:
+        out.append(f"depth.start theta = {dm.start[1]:g} rad: expected |theta| <= the pitch limit {pm:g} rad")
+    for i, w in enumerate(getattr(sc, "waypoints", ()) or ()):
+        if w.depth_m is not None and not lo <= w.depth_m <= hi:
+            out.append(f"mission.waypoints[{i}].depth_m = {w.depth_m:g} m: expected a depth within the channel's "
+                       f"band [{lo:g}, {hi:g}] m")
+    return out
 
 
 def _ras_text(ras) -> str:
@@ -710,7 +750,8 @@ def _identify_text(res, out, physical) -> str:
               help="Also least squares over moving windows of this many seconds (step half a window): their estimates "
                    "and spread are reported (JSON: windows; TOML: [windows]).")
 @click.option("--plot", type=click.Path(dir_okay=False), default=None,
-              help="Write a PNG of the measured vs simulated states on the validation part.")
+              help="Write a plot of the measured vs simulated states on the validation part; the suffix says "
+                   "the format (.png, .pdf, .svg, ...).")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object on stdout.")
 @click.option("--discretisation", default="trapezoid", show_default=True, type=click.Choice(["trapezoid", "euler"]),
               help="Rows y_k = (x_{k+1} - x_k)/Ts_k against H_k: trapezoid (states averaged over the interval, inputs "
@@ -805,6 +846,8 @@ def identify_main(log, mode, method, output, yaw_form, split, window_s, plot, as
             physical_coefficients(mode, spec.form, dict.fromkeys(spec.parameters, 1.0), **geo)
         except PhysicalError as e:
             _fail(str(e))
+    if plot is not None:
+        _check_plot_format(plot)
     _check_outputs([("-o", output), ("--plot", plot)], [("log", log)])
     if plot and _same_file(output, plot):
         _fail(f"-o and --plot name the same file {output}")

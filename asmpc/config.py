@@ -374,6 +374,7 @@ class VehicleConfig:
     runtime: RuntimeConfig
     terminal_weights: tuple = ()          # ½ Σ w_i e_i² at the end of a finite horizon
     backward: BackwardConfig | None = None
+    depth: "DepthChannelConfig | None" = None   # [depth]: the decoupled vertical-plane channel
 
     @property
     def velocity_axes(self) -> tuple[int, ...]:
@@ -471,6 +472,8 @@ class VehicleConfig:
                         "fallback_control": f(self.runtime.fallback_control),
                         "obstacle_margin_m": float(self.runtime.obstacle_margin_m),
                         "replan_s": None if self.runtime.replan_s is None else float(self.runtime.replan_s)},
+            # only when present, so the canonical hash of every config without it is unchanged
+            **({"depth": self.depth.canonical()} if self.depth is not None else {}),
             "backward": None if self.backward is None else {
                 "target": {k: (x if isinstance(x, str) else float(x)) for k, x in asdict(self.backward.target).items()},
                 "horizon_s": float(self.backward.horizon_s)},
@@ -698,19 +701,28 @@ def _parameters_files(m: _Reader, cls) -> dict:
     return out
 
 
-def _model(r: _Reader):
-    """[model]: a registered model the runtime can fly, with parameters in the model's ranges."""
+def _model(r: _Reader, channel: str | None = None):
+    """[model]: a registered model the runtime can fly, with parameters in the model's ranges
+    (``channel`` "depth": a model the depth channel's runtime can fly)."""
     m = r.table("model")
     name = m.string("name", choices=sorted(MODELS))
     cls = MODELS[name]
-    from asmpc.online.tables import SUPPORTED_INVARIANCE   # numpy + h5py: the runtime's own rule
-    if cls.invariance not in SUPPORTED_INVARIANCE:
+    from asmpc.online.tables import CHANNEL_INVARIANCE, SUPPORTED_INVARIANCE   # the runtime's own rules
+    if channel is not None and cls.invariance != CHANNEL_INVARIANCE:
+        fit = sorted(k for k, c in MODELS.items() if c.invariance == CHANNEL_INVARIANCE)
+        raise m.error("name", name, f"a model of the {channel} channel ({', '.join(map(repr, fit))}): the channel "
+                                    f"steps on {CHANNEL_INVARIANCE}-invariant clouds and {name!r} has invariance "
+                                    f"{cls.invariance!r}")
+    if channel is None and cls.invariance not in SUPPORTED_INVARIANCE:
         flyable = sorted(k for k, c in MODELS.items() if c.invariance in SUPPORTED_INVARIANCE)
         raise m.error("name", name,
                       f"a model the runtime can fly ({', '.join(map(repr, flyable))}): the runtime steps only on "
                       f"{'/'.join(SUPPORTED_INVARIANCE)}-invariant clouds and {name!r} has invariance "
-                      f"{cls.invariance!r}; it is a reference model for checking the DP from Python "
-                      f"(asmpc.offline.ValueProblem, asmpc.verification), not an asmpc-build target")
+                      f"{cls.invariance!r}; " + (
+                          f"it is the model of a decoupled channel: put it under [depth.model] of a vehicle "
+                          f"config (docs/depth.md)" if cls.invariance == CHANNEL_INVARIANCE else
+                          "it is a reference model for checking the DP from Python "
+                          "(asmpc.offline.ValueProblem, asmpc.verification), not an asmpc-build target"))
     p = m.table("parameters", required=False)
     defaults = {f.name: (_MISSING if f.default is MISSING else f.default) for f in fields(cls)}
     for k, v in _parameters_files(m, cls).items():
@@ -905,9 +917,15 @@ def load_vehicle_config(path, text: str | None = None, runtime_mode: str | None 
     ``runtime_mode`` ("as" | "ras"): the mode that will be flown when it overrides runtime.mode
     (asmpc-run --mode): the [runtime.ras] cross-checks run for that mode."""
     source, text, data = _parse_toml(path, text)
-    r = _Reader(data, source)
+    return _vehicle(_Reader(data, source), source, text, runtime_mode)
 
-    model = _model(r)
+
+def _vehicle(r: _Reader, source: str, text: str, runtime_mode: str | None = None,
+             channel: str | None = None) -> VehicleConfig:
+    """A vehicle config from the table ``r`` (the file's root, or with ``channel`` = "depth" its
+    [depth] table: a decoupled channel with its own model and tables, :func:`_depth`)."""
+    data = r.data
+    model = _model(r, channel)
     n = len(model.state_names)
     nu = len(model.control_names)
     lo_u, hi_u = model.control_bounds()
@@ -966,7 +984,8 @@ def load_vehicle_config(path, text: str | None = None, runtime_mode: str | None 
 
     v = r.table("value")
     velocity_axes = tuple(getattr(getattr(model, "symmetry", None), "velocity_axes", ()))
-    state = v.string("state", "pose" if velocity_axes else "full", choices=("pose", "full"))
+    state = v.string("state", "pose" if velocity_axes and hasattr(model, "kinematic_reduction") else "full",
+                     choices=("pose", "full"))
     dp_levels = None
     if state == "pose":
         if not velocity_axes:
@@ -1054,6 +1073,8 @@ def load_vehicle_config(path, text: str | None = None, runtime_mode: str | None 
     if hz is None and target.kind == "none" and any(terminal):
         raise k.error("terminal", list(terminal), "zeros unless value.horizon_s sets a finite horizon")
     v.check_unknown()
+    if channel is not None and hasattr(model, "pitch_max_rad"):
+        value = ValueConfig(**{**value.__dict__, "constraints": _pitch_box(value.constraints, model, nd)})
     _check_target_nodes(v, grid, target, value.constraints, dp_model)
 
     cl = r.table("cloud", required=False)
@@ -1106,9 +1127,14 @@ def load_vehicle_config(path, text: str | None = None, runtime_mode: str | None 
                             float(rt.number("obstacle_margin_m", 0.5, low=0, high=MAX_WORLD_M, unit="m")),
                             _replan(rt, horizon), **_ras(rt))
     rt.check_unknown()
+    if channel is not None:
+        _check_channel(r, channel, model, cost, target, value, backward, runtime)
+        depth = None
+    else:
+        depth = _depth(r.table("depth"), source, text) if "depth" in data else None
     r.check_unknown()
     cfg = VehicleConfig(source, text, model, levels, horizon, cost, target, value, cloud, runtime,
-                        terminal, backward)
+                        terminal, backward, depth)
     check_ras(cfg, runtime_mode)
     w = check_work(cfg)
     if max_it < w.min_sweeps:
@@ -1116,6 +1142,87 @@ def load_vehicle_config(path, text: str | None = None, runtime_mode: str | None 
                       f">= {w.min_sweeps}: each sweep moves 'reachable' at most rate x value.dt_s along an axis, "
                       f"so {max_it} sweeps cannot reach the grid's far side; raise it or raise value.dt_s")
     return cfg
+
+
+@dataclass(frozen=True)
+class DepthChannelConfig:
+    """[depth]: the vertical plane as its own decoupled channel (issue 12, docs/depth.md).
+
+    ``vehicle``: the channel's own model, Ω_ε, horizon, cost, value grid, cloud and runtime,
+    read with the same keys and rules as a vehicle config (``[depth.model]``, ``[depth.controls]``
+    ...); ``depth_min_m`` / ``depth_max_m``: the absolute depth band the vehicle must stay in
+    (z positive down) [m], enforced on line on every cloud path; the pitch limit is the model's
+    ``pitch_max_rad``, compiled into the DP as a state box and enforced on every path."""
+
+    vehicle: VehicleConfig
+    depth_min_m: float
+    depth_max_m: float
+
+    def canonical(self) -> dict:
+        c = self.vehicle.canonical()
+        c.pop("canonical_version", None)
+        c.pop("backward", None)
+        return {**c, "limits": {"depth_min_m": float(self.depth_min_m), "depth_max_m": float(self.depth_max_m)}}
+
+
+def _pitch_box(constraints, model, n: int):
+    """The DP's state box with |θ| <= the model's pitch_max_rad added (state axis 1)."""
+    from asmpc.models.constraints import Constraints
+    big = MAX_WORLD_M
+    lo = list(constraints.lower) if constraints is not None and constraints.lower is not None else [-big] * n
+    hi = list(constraints.upper) if constraints is not None and constraints.upper is not None else [big] * n
+    lo[1], hi[1] = max(lo[1], -model.pitch_max_rad), min(hi[1], model.pitch_max_rad)
+    return Constraints((), tuple(map(float, lo)), tuple(map(float, hi)))
+
+
+#: the names of the decoupled channels a vehicle config may add (one today)
+CHANNELS = ("depth",)
+
+
+def _depth(d: _Reader, source: str, text: str) -> DepthChannelConfig:
+    """[depth]: a full channel config under the prefix ``depth.`` plus [depth.limits]."""
+    lim = d.table("limits")
+    lo = float(lim.number("depth_min_m", low=-MAX_WORLD_M, high=MAX_WORLD_M, unit="m"))
+    hi = float(lim.number("depth_max_m", low=-MAX_WORLD_M, high=MAX_WORLD_M, unit="m"))
+    if not hi > lo:
+        raise lim.error("depth_max_m", hi, f"a depth > depth.limits.depth_min_m ({lo:g} m; z is positive down)")
+    lim.check_unknown()
+    vehicle = _vehicle(d, source, text, None, channel="depth")
+    return DepthChannelConfig(vehicle, lo, hi)
+
+
+def _check_channel(r: _Reader, channel: str, model, cost, target, value, backward, runtime) -> None:
+    """What a decoupled channel's runtime (asmpc.online.depth) can fly: an infinite-horizon
+    regulator (target kind 'none') with a weight on the depth error, V over the full state,
+    no compiled obstacles, no [backward] set, runtime mode 'as'. The pitch limit of the model
+    is added to the DP's state box."""
+    if target.kind != "none":
+        raise r.error("target.kind", target.kind, f"'none' for the {channel} channel: it regulates the depth "
+                                                  "(an infinite-horizon cost with a weight on z), it has no target set")
+    if not cost.state or cost.state[0] <= 0.0:
+        raise r.error("cost.state", list(cost.state), f"a weight > 0 on {model.state_names[0]} (the first entry): "
+                                                      "without it nothing drives the depth error to zero")
+    if value.state != "full":
+        raise r.error("value.state", value.state, "'full' (the channel's value is over its whole state)")
+    if value.horizon_s is not None:
+        raise r.error("value.horizon_s", value.horizon_s, f"no finite horizon for the {channel} channel")
+    g = value.grid
+    for i in range(g.ndim):      # the regulator's zero-cost rest state must be a node, or V grows without bound
+        sp = (g.upper[i] - g.lower[i]) / (g.shape[i] - 1)
+        k = -g.lower[i] / sp
+        if not (g.lower[i] <= 0.0 <= g.upper[i]) or abs(k - round(k)) > 1e-6:
+            raise r.error("value.points", list(g.shape),
+                          f"a grid with a node at 0 on every axis (axis {model.state_names[i]}: "
+                          f"{g.lower[i]:g}..{g.upper[i]:g} in {g.shape[i]} points has none; e.g. an odd count "
+                          f"for a symmetric range): the regulator's rest state must be a node, else no state has "
+                          f"zero cost and the value iteration never converges")
+    if value.constraints is not None and value.constraints.obstacles:
+        raise r.error("value.obstacles", [list(o) for o in value.constraints.obstacles],
+                      f"no compiled obstacles in the {channel} channel")
+    if backward is not None:
+        raise r.error("backward", "...", f"no [backward] set in the {channel} channel")
+    if runtime.mode != "as":
+        raise r.error("runtime.mode", runtime.mode, f"'as' for the {channel} channel")
 
 
 @dataclass(frozen=True)
@@ -1143,6 +1250,21 @@ class Waypoint:
     tolerance_m: float
     heading_rad: float | None = None
     heading_tolerance_rad: float = math.pi
+    #: the depth the depth channel holds on the leg that ends here [m, positive down]; None = the
+    #: previous leg's (the scenario's [depth] start depth for the first leg)
+    depth_m: float | None = None
+
+
+@dataclass(frozen=True)
+class DepthMissionConfig:
+    """A scenario's ``[depth]`` (vehicles with a depth channel; docs/depth.md): the initial
+    vertical-plane state ``start`` = (z [m, down], θ [rad], w [m/s], q [rad/s]), and the band
+    ``hold_band_m`` the mission's depth must hold after settling on each leg's depth (the
+    issue's ±0.5 m), reported in the results (``depth``)."""
+    start: tuple
+    hold_band_m: float = 0.5
+    #: standard deviation of the depth channel's measurement noise on (z, θ, w, q) (seeded by noise.seed)
+    sensor_std: tuple = (0.0, 0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -1215,6 +1337,8 @@ class ScenarioConfig:
     #: [mission] area_m: the operating area (x_min, x_max, y_min, y_max) [m], or None. Crossover
     #: points outside it are not used (docs/hybrid.md); the vehicle itself is not confined to it
     area: tuple | None = None
+    #: [depth]: the vertical plane's start state and hold band (a vehicle with a depth channel), or None
+    depth: DepthMissionConfig | None = None
 
 
 _CURRENT_KINDS = ("none", "constant", "gauss_markov")
@@ -1242,8 +1366,12 @@ def _waypoints(s: "_Reader", raw, tol_p, tol_h) -> tuple:
             head = wr.number("heading_rad", low=-4 * math.pi, high=4 * math.pi, unit="rad")
         htol = wr.number("heading_tolerance_rad", math.pi if tol_h is None else tol_h, low=0, low_open=True,
                          high=2 * math.pi, unit="rad")
+        dep = wr.get("depth_m", None)
+        if dep is not None:
+            dep = float(wr.number("depth_m", low=-MAX_WORLD_M, high=MAX_WORLD_M, unit="m"))
         wr.check_unknown()
-        out.append(Waypoint(float(x), float(y), float(tol), None if head is None else float(head), float(htol)))
+        out.append(Waypoint(float(x), float(y), float(tol), None if head is None else float(head), float(htol),
+                            dep))
     return tuple(out)
 
 
@@ -1452,11 +1580,25 @@ def load_scenario_config(path, n_states: int = 3, text: str | None = None, *,
     current = _current(r) if "current" in data else None
     plant = _plant(r, n_controls, model) if "plant" in data else PlantConfig()
     sensor = _sensor(r) if "sensor" in data else None
+    depth = None
+    if "depth" in data:
+        dr = r.table("depth")
+        dstart = dr.vector("start", 4, low=-MAX_WORLD_M, high=MAX_WORLD_M,
+                           what="the vertical-plane start state [z (m, down), theta (rad), w (m/s), q (rad/s)]")
+        band = float(dr.number("hold_band_m", 0.5, low=0, low_open=True, high=MAX_WORLD_M, unit="m"))
+        sstd = dr.vector("sensor_std", 4, [0.0] * 4, low=0, high=1e3,
+                         what="the measurement noise std of [z (m), theta (rad), w (m/s), q (rad/s)]")
+        dr.check_unknown()
+        depth = DepthMissionConfig(tuple(map(float, dstart)), band, tuple(map(float, sstd)))
+    elif any(w.depth_m is not None for w in waypoints):
+        i = next(i for i, w in enumerate(waypoints) if w.depth_m is not None)
+        raise ConfigError(source, f"mission.waypoints[{i}].depth_m", waypoints[i].depth_m,
+                          "a [depth] table with start = [z, theta, w, q] as well (the vertical plane's start state)")
     r.check_unknown()
     return ScenarioConfig(source, tuple(map(float, start)), tuple(map(float, target)), float(tol_p),
                           float(tol_h), float(limit), float(dt), tuple(obstacles), noise, name,
                           waypoints=waypoints, nominal_speed_mps=nominal, current=current, plant=plant,
-                          sensor=sensor, area=area)
+                          sensor=sensor, area=area, depth=depth)
 
 
 def _overlapping(obstacles) -> tuple | None:

@@ -9,7 +9,12 @@ other attribute in the file. The root ``manifest_json`` names the tables:
 
     {"clouds": {"main": {"slices": P, "slice_axes": [3, 4], "time_s": Δ}},
      "values": {"main": {"state_axes": [0, 1, 2], "shape": [81, 81, 48]}},
-     "default": {"cloud": "main", "value": "main"}}
+     "default": {"cloud": "main", "value": "main"},
+     "channels": {"depth": {"cloud": "depth", "value": "depth"}}}      # optional
+
+A channel (optional, e.g. the depth channel) is a decoupled mode with its own model: its
+group /channels/<name> holds the model's description and runtime settings
+(``CHANNEL_ATTRIBUTES``); its cloud and value table are read with that model.
 
 Groups may hold more than listed here (later schema minors add, never remove); readers
 ignore attributes they do not know. Table names are ``[A-Za-z0-9_]{1,64}``.
@@ -132,6 +137,24 @@ VALUE_ATTRIBUTES = {
 }
 
 
+#: required attributes of every decoupled channel /channels/<name> (schema 2 minor addition: a
+#: channel has its own model, named tables and runtime settings; e.g. the depth channel)
+CHANNEL_ATTRIBUTES = {
+    "name": "the channel's model name", "parameters_json": "its parameters as JSON",
+    "state_names": "JSON list", "state_units": "JSON list", "control_names": "JSON list",
+    "control_units": "JSON list", "invariance": "'translation' (the channel's pose axes translate)",
+    "symmetry_json": "{kind, pose_axes, velocity_axes}", "disturbance_names": "JSON list",
+    "cloud": "name of the channel's cloud", "value": "name of the channel's value table",
+    "budget_us": "per-step time budget [µs]", "replan_s": "the channel decides every replan_s [s]",
+    "fallback_control_json": "JSON list: the control held by the fallback decision",
+    "limits_json": "JSON object: the channel's state limits (depth: depth_min_m, depth_max_m, pitch_max_rad)",
+}
+
+
+def channel_group(name: str) -> str:
+    return f"/channels/{name}"
+
+
 def cloud_group(name: str) -> str:
     return f"/clouds/{name}"
 
@@ -209,7 +232,30 @@ def parse_manifest(raw) -> dict:
     if not isinstance(d, dict) or d.get("cloud") not in man["clouds"] or d.get("value") not in man["values"]:
         raise LayoutProblem("manifest", f"/@manifest_json: default {d!r} does not name a cloud and a value table "
                                         "of the manifest")
+    ch = man.get("channels", {})
+    if not isinstance(ch, dict):
+        raise LayoutProblem("manifest", "/@manifest_json: 'channels' is not an object of named channels")
+    claimed = {d["cloud"], d["value"]}
+    for name, entry in ch.items():
+        if not TABLE_NAME.fullmatch(name):
+            raise LayoutProblem("manifest", f"/@manifest_json: channel name {name!r} is not [A-Za-z0-9_]{{1,64}}")
+        if (not isinstance(entry, dict) or entry.get("cloud") not in man["clouds"]
+                or entry.get("value") not in man["values"]):
+            raise LayoutProblem("manifest", f"/@manifest_json: channel {name!r} ({entry!r}) does not name a cloud "
+                                            "and a value table of the manifest")
+        if entry["cloud"] in claimed or entry["value"] in claimed:
+            raise LayoutProblem("manifest", f"/@manifest_json: channel {name!r} shares a table with the default "
+                                            "tables or another channel")
+        claimed |= {entry["cloud"], entry["value"]}
     return man
+
+
+def channel_tables(manifest: dict) -> set:
+    """The names of the clouds and value tables that belong to a channel (read with its model)."""
+    out = set()
+    for entry in manifest.get("channels", {}).values():
+        out |= {("clouds", entry["cloud"]), ("values", entry["value"])}
+    return out
 
 
 def required_datasets(manifest: dict) -> list[str]:
@@ -229,6 +275,8 @@ def required_attributes(manifest: dict) -> dict:
         out[cloud_group(c)] = list(CLOUD_ATTRIBUTES)
     for v in manifest["values"]:
         out[value_group(v)] = list(VALUE_ATTRIBUTES)
+    for c in manifest.get("channels", {}):
+        out[channel_group(c)] = list(CHANNEL_ATTRIBUTES)
     return out
 
 
@@ -305,10 +353,21 @@ def check_shapes(attrs: dict, shapes: dict, manifest: dict | None = None) -> Non
     m = len(_json_list(attrs, "/model", "control_names"))
     if n < 1 or m < 1:
         raise LayoutProblem("layout", f"the model has {n} states and {m} controls")
+    sizes = {}           # (kind, table) -> (n, m) of a channel's tables (its own model)
+    for ch, centry in man.get("channels", {}).items():
+        cg = channel_group(ch)
+        if cg not in attrs:
+            raise LayoutProblem("layout", f"{cg} is missing (channel {ch!r} of /@manifest_json)")
+        nm = (len(_json_list(attrs, cg, "state_names")), len(_json_list(attrs, cg, "control_names")))
+        if nm[0] < 1 or nm[1] < 1:
+            raise LayoutProblem("layout", f"{cg}: the channel's model has {nm[0]} states and {nm[1]} controls")
+        sizes[("clouds", centry["cloud"])] = sizes[("values", centry["value"])] = nm
+    n0, m0 = n, m
     segments = {}
     for c, entry in man["clouds"].items():
         g = cloud_group(c)
         a = attrs[g]
+        n, m = sizes.get(("clouds", c), (n0, m0))
         K = _int(a["segments"])
         if K is None or K < 1:
             raise LayoutProblem("segments", f"{g}@segments is {a['segments']!r}; expected an integer >= 1")
@@ -341,6 +400,7 @@ def check_shapes(attrs: dict, shapes: dict, manifest: dict | None = None) -> Non
     grids = {}
     for v, entry in man["values"].items():
         g = value_group(v)
+        n = sizes.get(("values", v), (n0, m0))[0]
         axes = _axes(_json(attrs, g, "state_axes"), n, f"{g}@state_axes")
         grid = _grid_shape(attrs, g, len(axes))
         if not axes:
@@ -357,6 +417,7 @@ def check_shapes(attrs: dict, shapes: dict, manifest: dict | None = None) -> Non
         if entry.get("state_axes") != list(axes) or entry.get("shape") != list(grid):
             raise LayoutProblem("manifest", f"/@manifest_json values.{v} = {entry!r} disagrees with {g}: "
                                             f"state_axes {list(axes)}, shape {list(grid)}")
+    n, m = n0, m0
     rt = attrs["/runtime"]
     if rt.get("cloud") not in man["clouds"] or rt.get("value") not in man["values"]:
         raise LayoutProblem("manifest", f"/runtime@cloud {rt.get('cloud')!r} / @value {rt.get('value')!r} do not "

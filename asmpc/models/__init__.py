@@ -3,7 +3,8 @@
 A model is a frozen dataclass with ``f(x, u, d, xp)`` (state derivative, SI units), names and
 units of states and controls, control bounds, and its invariance (what the runtime may
 transform the stored cloud by). Vehicles: ``lauv`` and ``lauv_dune`` (LAUV, surge + yaw,
-thesis App. C and DUNE VSIM sets), ``remus100`` (surge, sway, yaw; Prestero 2001); see
+thesis App. C and DUNE VSIM sets), ``remus100`` (surge, sway, yaw; Prestero 2001), ``lauv_depth`` (the LAUV's vertical
+plane, heave + pitch: the depth channel); see
 docs/vehicles.md. ``make_model(name, parameters)`` builds one from a config;
 :mod:`asmpc.models.perturb` scales a model's perturbable parameters (the plant's model error).
 """
@@ -13,10 +14,11 @@ from asmpc.models.unicycle import Unicycle
 from asmpc.models.integrators import SingleIntegrator, DoubleIntegrator
 from asmpc.models.lauv import Lauv, LauvDune
 from asmpc.models.remus100 import Remus100
+from asmpc.models.lauv_depth import LauvDepth
 from asmpc.models.perturb import (ParameterScaleError, draw_parameter_scale, perturbable_parameters,
                                   scale_parameters)
 
-MODELS = {m.name: m for m in (Unicycle, SingleIntegrator, DoubleIntegrator, Lauv, LauvDune, Remus100)}
+MODELS = {m.name: m for m in (Unicycle, SingleIntegrator, DoubleIntegrator, Lauv, LauvDune, Remus100, LauvDepth)}
 
 
 def make_model(name: str, parameters: dict) -> Model:
@@ -35,5 +37,5 @@ def make_model(name: str, parameters: dict) -> Model:
 
 
 __all__ = ["Model", "Symmetry", "ParameterRange", "QuadraticRunningCost", "Unicycle", "SingleIntegrator", "DoubleIntegrator",
-           "Lauv", "LauvDune", "Remus100", "MODELS", "make_model", "ParameterScaleError", "draw_parameter_scale",
+           "Lauv", "LauvDune", "Remus100", "LauvDepth", "MODELS", "make_model", "ParameterScaleError", "draw_parameter_scale",
            "perturbable_parameters", "scale_parameters"]

@@ -303,6 +303,21 @@ def build_tables(cfg: VehicleConfig, out: str | os.PathLike, *, progress: bool =
         attrs["/backward"] = {"target_json": json.dumps(cfg.backward.target.__dict__),
                               "horizon_s": cfg.backward.horizon_s, "dt_s": problem.dt_s,
                               "seconds": backward.seconds, "value": vname}
+    if cfg.depth is not None:
+        from asmpc.offline.channels import build_channel
+        try:
+            ch_data, ch_attrs, ch_man, _ = build_channel("depth", cfg.depth, build_cloud_for=build_cloud_for,
+                                                         devices=devices, say=say)
+        except GridTooLarge as e:
+            raise BuildError(f"[depth] {e}") from None
+        except ValueError as e:
+            raise BuildError(f"{cfg.source}: {e}") from None
+        datasets.update(ch_data)
+        attrs.update(ch_attrs)
+        for k, v in ch_man.items():
+            manifest.setdefault(k, {}).update(v)
+        attrs["/"]["manifest_json"] = json.dumps(manifest, sort_keys=True)
+        attrs["/build"]["seconds"] = time.perf_counter() - t0
     from asmpc.online.tables import load_tables
     trusted = None if signing_key is None else [signing_key.public_key()]
     sha = write_artifact(Path(out), datasets, attrs, signing_key=signing_key,

@@ -21,11 +21,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from asmpc.artifacts_schema.io import ArtifactError, read_artifact
-from asmpc.artifacts_schema.layout import LayoutProblem, cloud_group, parse_manifest, slice_grid, value_group
+from asmpc.artifacts_schema.layout import (CHANNEL_ATTRIBUTES, LayoutProblem, channel_group, channel_tables, cloud_group,
+                                           parse_manifest, slice_grid, value_group)
 from asmpc.models import make_model
 from asmpc.numerics.grid import GridSpec
 
 SUPPORTED_INVARIANCE = ("se2",)
+#: the invariance of a decoupled channel's model (the depth channel: translation in z)
+CHANNEL_INVARIANCE = "translation"
 SELECTIONS = ("nearest", "interpolate")
 VALUE_KINDS = ("first_exit", "infinite", "finite_horizon")
 
@@ -166,6 +169,7 @@ class Tables:
     replan_s: float | None = None         # the controller decides every replan_s [s] (None: every Δ)
     signed_by: str | None = None          # key id (hex) of the trusted key that signed the file
     lazy: bool = False                    # tables other than the default pair are checked on first access
+    channels: Mapping = field(default_factory=dict, repr=False)   # name -> ChannelTables (e.g. "depth")
 
     # --- the default tables -------------------------------------------------------------------
     @property
@@ -338,21 +342,18 @@ def _guarded(path, fn):
     return run
 
 
-def _tables(path, art, lazy=False) -> Tables:
-    d, a = art.datasets, art.attrs
-    model, rt = a["/model"], a["/runtime"]
-    try:
-        manifest = parse_manifest(a["/"]["manifest_json"])
-    except LayoutProblem as e:
-        raise ArtifactError(path, e.check, e.detail) from None
-    state_names = tuple(_json(path, "/model", model, "state_names"))
-    control_names = tuple(_json(path, "/model", model, "control_names"))
+def _read_model(path, g: str, model: dict, allowed=SUPPORTED_INVARIANCE):
+    """The model described by the attributes ``model`` of group ``g`` (``/model``, or a channel's
+    group), checked against the registered model it names. Returns (model, control lower,
+    control upper, symmetry, state names, control names, parameters, invariance)."""
+    state_names = tuple(_json(path, g, model, "state_names"))
+    control_names = tuple(_json(path, g, model, "control_names"))
     n, m = len(state_names), len(control_names)
     inv = model["invariance"]
-    if inv not in SUPPORTED_INVARIANCE:
+    if inv not in allowed:
         raise ArtifactError(path, "invariance",
-                            f"invariance {inv!r}: this runtime steps on {SUPPORTED_INVARIANCE} clouds only")
-    params = _json(path, "/model", model, "parameters_json")
+                            f"{g}@invariance {inv!r}: this runtime steps on {allowed} clouds only")
+    params = _json(path, g, model, "parameters_json")
     try:
         vehicle = make_model(model["name"], params)
         lo, hi = (np.asarray(b, dtype=np.float64) for b in vehicle.control_bounds())
@@ -362,117 +363,209 @@ def _tables(path, art, lazy=False) -> Tables:
         raise ArtifactError(path, "model", f"states {state_names} / controls {control_names} are not those of "
                                            f"model {vehicle.name!r}")
     if vehicle.invariance != inv:
-        raise ArtifactError(path, "model", f"/model@invariance {inv!r} but model {vehicle.name!r} is "
+        raise ArtifactError(path, "model", f"{g}@invariance {inv!r} but model {vehicle.name!r} is "
                                            f"{vehicle.invariance!r}")
     if lo.shape != (m,) or hi.shape != (m,) or not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
         raise ArtifactError(path, "model", f"model {vehicle.name!r} gives unusable control bounds {lo}, {hi}")
-    sym_raw = _json(path, "/model", model, "symmetry_json")
+    sym_raw = _json(path, g, model, "symmetry_json")
     vs = vehicle.symmetry
     want_sym = {"kind": vs.kind, "pose_axes": list(vs.pose_axes), "velocity_axes": list(vs.velocity_axes)}
     if sym_raw != want_sym:
-        raise ArtifactError(path, "model", f"/model@symmetry_json {sym_raw!r} is not model {vehicle.name!r}'s "
+        raise ArtifactError(path, "model", f"{g}@symmetry_json {sym_raw!r} is not model {vehicle.name!r}'s "
                                            f"{want_sym!r}")
     symmetry = {"kind": vs.kind, "pose_axes": tuple(vs.pose_axes), "velocity_axes": tuple(vs.velocity_axes)}
-    dist = _json(path, "/model", model, "disturbance_names")
+    dist = _json(path, g, model, "disturbance_names")
     if dist != list(getattr(vehicle, "disturbance_names", ())):
-        raise ArtifactError(path, "model", f"/model@disturbance_names {dist!r} are not model {vehicle.name!r}'s")
+        raise ArtifactError(path, "model", f"{g}@disturbance_names {dist!r} are not model {vehicle.name!r}'s")
+
+    return vehicle, lo, hi, symmetry, state_names, control_names, params, inv
+
+
+@dataclass(frozen=True)
+class ChannelTables:
+    """A decoupled channel of the artifact (the depth channel, docs/depth.md): its own model,
+    its cloud and value table (read and checked with that model), and its runtime settings.
+
+    ``limits``: the channel's state limits (depth: ``depth_min_m``/``depth_max_m`` [m, z
+    positive down], ``pitch_max_rad``); ``fallback_control`` (m,): the control held by the
+    fallback decision; ``control_lower``/``control_upper``: the model's bounds."""
+    name: str
+    model_name: str
+    model_parameters: dict
+    state_names: tuple
+    control_names: tuple
+    symmetry: dict
+    cloud: CloudTable = field(repr=False)
+    value: ValueTable = field(repr=False)
+    budget_us: float = 1000.0
+    replan_s: float = 0.0
+    fallback_control: np.ndarray = field(default=None, repr=False)
+    limits: dict = field(default_factory=dict)
+    control_lower: np.ndarray = field(default=None, repr=False)
+    control_upper: np.ndarray = field(default=None, repr=False)
+
+
+def _channel(path, a, name, entry, make_readers) -> ChannelTables:
+    """Channel ``name`` of the manifest: its model from /channels/<name>, its tables read with it."""
+    g = channel_group(name)
+    at = a.get(g)
+    if not isinstance(at, dict):
+        raise ArtifactError(path, "layout", f"{g} is missing (channel {name!r} of the manifest)")
+    for k in CHANNEL_ATTRIBUTES:
+        if k not in at:
+            raise ArtifactError(path, "attributes", f"{g}@{k} is missing ({CHANNEL_ATTRIBUTES[k]})")
+    model, lo, hi, sym, states, controls, params, _ = _read_model(path, g, at, (CHANNEL_INVARIANCE,))
+    cloud_table, value_table = make_readers(sym, lo, hi, len(states), len(controls))
+    if at.get("cloud") != entry["cloud"] or at.get("value") != entry["value"]:
+        raise ArtifactError(path, "manifest", f"{g}@cloud/@value {at.get('cloud')!r}/{at.get('value')!r} disagree "
+                                              f"with the manifest's channel {entry!r}")
+    cloud, value = _guarded(path, cloud_table)(entry["cloud"]), _guarded(path, value_table)(entry["value"])
+    if tuple(value.state_axes) != tuple(range(len(states))):
+        raise ArtifactError(path, "grid", f"{value_group(entry['value'])}@state_axes: a channel's value table is "
+                                          f"over its whole state {list(range(len(states)))}")
+    budget = _number(path, g, at, "budget_us", positive=True)
+    replan = _number(path, g, at, "replan_s", positive=True)
+    fb = np.asarray(_json(path, g, at, "fallback_control_json"), dtype=np.float64)
+    if fb.shape != (len(controls),) or not np.all(np.isfinite(fb)) or np.any(fb < lo - 1e-12) or np.any(fb > hi + 1e-12):
+        raise ArtifactError(path, "fallback", f"{g}@fallback_control_json {fb.tolist()!r}: expected "
+                                              f"{len(controls)} controls within {lo.tolist()} .. {hi.tolist()}")
+    limits = _json(path, g, at, "limits_json")
+    if not isinstance(limits, dict) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                               and math.isfinite(v) for v in limits.values()):
+        raise ArtifactError(path, "attributes", f"{g}@limits_json {limits!r}: expected an object of finite numbers")
+    step = cloud.delta_s / (cloud.paths.shape[2] - 1)
+    k = replan / step
+    if not (step - 1e-12 <= replan <= cloud.delta_s + 1e-9) or abs(k - round(k)) > 1e-6:
+        raise ArtifactError(path, "attributes", f"{g}@replan_s {replan!r}: expected a multiple of the path sample "
+                                                f"time {step:.6g} s, at most Δ = {cloud.delta_s} s")
+    for arr in (fb, lo, hi):
+        arr.setflags(write=False)
+    return ChannelTables(name=name, model_name=model.name, model_parameters=params, state_names=states,
+                         control_names=controls, symmetry=sym, cloud=cloud, value=value, budget_us=float(budget),
+                         replan_s=float(replan), fallback_control=fb, limits=dict(limits), control_lower=lo,
+                         control_upper=hi)
+
+
+def _tables(path, art, lazy=False) -> Tables:
+    d, a = art.datasets, art.attrs
+    model, rt = a["/model"], a["/runtime"]
+    try:
+        manifest = parse_manifest(a["/"]["manifest_json"])
+    except LayoutProblem as e:
+        raise ArtifactError(path, e.check, e.detail) from None
+    vehicle, lo, hi, symmetry, state_names, control_names, params, inv = _read_model(path, "/model", model)
+    n, m = len(state_names), len(control_names)
+
+    def make_readers(symmetry, lo, hi, n, m):
+        """The checked readers of one model's clouds and value tables (the vehicle's, or a channel's)."""
+        def f64(name):
+            return np.asarray(d[name], dtype=np.float64)
+
+        def cloud_table(name) -> CloudTable:
+            g = cloud_group(name)
+            cl = a[g]
+            pts, ctl, cost, paths = (f64(f"{g}/{k}") for k in ("points", "controls", "cost", "paths"))
+            margin = f64(f"{g}/margin") if f"{g}/margin" in d else None
+            K = _number(path, g, cl, "segments", positive=True, integer=True)
+            try:
+                s_lo, s_hi, s_pts = slice_grid(a, g)
+            except LayoutProblem as e:
+                raise ArtifactError(path, e.check, e.detail) from None
+            axes = _axes_list(_json(path, g, cl, "slice_axes"))
+            if axes is None or axes != (symmetry["velocity_axes"] if s_pts else ()):
+                raise ArtifactError(path, "slices", f"{g}@slice_axes {cl['slice_axes']!r}: expected the model's velocity "
+                                                    f"axes {list(symmetry['velocity_axes'])} (none for one slice)")
+            P = math.prod(s_pts)
+            checks = [   # shapes were checked against the layout before the read; re-asserted where used
+                (pts.ndim == 3 and pts.shape[0] == P and pts.shape[2] == n and pts.shape[1] > 0,
+                 f"{g}/points has shape {pts.shape}"),
+                (ctl.shape == (pts.shape[1], K, m), f"{g}/controls has shape {ctl.shape}, expected "
+                                                    f"({pts.shape[1]}, {K}, {m})"),
+                (cost.shape == pts.shape[:2], f"{g}/cost has shape {cost.shape}"),
+                (paths.ndim == 4 and paths.shape[:2] == pts.shape[:2] and paths.shape[2] >= 2 and paths.shape[3] == n,
+                 f"{g}/paths has shape {paths.shape}, expected ({P}, {pts.shape[1]}, S >= 2, {n})"),
+                (margin is None or margin.shape == pts.shape[:2], f"{g}/margin has shape "
+                                                                  f"{None if margin is None else margin.shape}"),
+            ]
+            for ok, why in checks:
+                if not ok:
+                    raise ArtifactError(path, "layout", why)
+            for k, arr in (("points", pts), ("controls", ctl), ("cost", cost), ("paths", paths), ("margin", margin)):
+                if arr is not None:
+                    _finite(path, "finite", f"{g}/{k}", arr)
+            _within(path, "bounds", f"{g}/controls", ctl, lo, hi)
+            delta_s = _number(path, g, cl, "delta_s", positive=True)
+            time_s = _number(path, g, cl, "time_s", positive=True)
+            sel = cl.get("selection")
+            if sel not in SELECTIONS:
+                raise ArtifactError(path, "attributes", f"{g}@selection is {sel!r}; expected one of {SELECTIONS}")
+            for arr in (pts, ctl, cost, paths, margin):
+                if arr is not None:
+                    arr.setflags(write=False)      # decisions hand out views: nobody may edit the tables
+            return CloudTable(name=name, points=pts, controls=ctl, cost=cost, paths=paths, slice_axes=axes,
+                              slice_lower=s_lo, slice_upper=s_hi, slice_points=s_pts, selection=sel,
+                              delta_s=float(delta_s), segments=int(K), time_s=float(time_s), margin=margin, attrs=cl)
+
+        def value_table(name) -> ValueTable:
+            g = value_group(name)
+            val = a[g]
+            try:
+                grid = GridSpec.from_attrs(val)
+            except (KeyError, ValueError, TypeError) as e:
+                raise ArtifactError(path, "grid", f"{g} grid attributes: {e}") from None
+            if not (all(math.isfinite(v) for v in grid.lower + grid.upper) and
+                    all(isinstance(p, bool) for p in val["periodic"])):
+                raise ArtifactError(path, "grid", f"{g}@lower/upper must be finite, {g}@periodic booleans")
+            axes = _axes_list(_json(path, g, val, "state_axes"))
+            if (axes is None or len(axes) != grid.ndim or any(not 0 <= x < n for x in axes)
+                    or list(axes) != sorted(set(axes)) or not set(symmetry["pose_axes"]) <= set(axes)):
+                raise ArtifactError(path, "grid", f"{g}@state_axes {val['state_axes']!r}: expected {grid.ndim} increasing "
+                                                  f"state indices in [0, {n}) holding the pose axes "
+                                                  f"{list(symmetry['pose_axes'])}")
+            V = f64(f"{g}/V")
+            if V.shape != grid.shape:
+                raise ArtifactError(path, "layout", f"{g}/V has shape {V.shape}, grid says {grid.shape}")
+            _finite(path, "finite", f"{g}/V", V)
+            V_T = d.get(f"{g}/V_T")
+            if V_T is not None:
+                _finite(path, "finite", f"{g}/V_T", V_T)
+            kind = val.get("kind")
+            if kind not in VALUE_KINDS:
+                raise ArtifactError(path, "attributes", f"{g}@kind is {kind!r}; expected one of {VALUE_KINDS}")
+            v_max = _number(path, g, val, "v_max", positive=True)
+            times_s = None
+            if "times_s" in val:
+                times_s = np.asarray(val["times_s"], dtype=np.float64)
+                _finite(path, "attributes", f"{g}@times_s", times_s)
+            target = _json(path, g, val, "target_json")
+            rc = _json(path, g, val, "running_cost_json")
+            dp = _json(path, g, val, "dp_model_json")
+            if not isinstance(rc, dict):
+                raise ArtifactError(path, "attributes", f"{g}@running_cost_json is not a JSON object")
+            if not (isinstance(dp, dict) and isinstance(dp.get("name"), str) and isinstance(dp.get("parameters"), dict)):
+                raise ArtifactError(path, "attributes", f"{g}@dp_model_json is not {{name, parameters}}")
+            V.setflags(write=False)
+            return ValueTable(name=name, grid=grid, state_axes=axes, V=V, kind=kind, v_max=float(v_max), target=target,
+                              running_cost_json=val["running_cost_json"], V_T=V_T, times_s=times_s, dp_model=dp,
+                              compiled_obstacles=_compiled_obstacles(path, g, val), attrs=val)
+
+        return cloud_table, value_table
+
+    cloud_table, value_table = make_readers(symmetry, lo, hi, n, m)
 
     def f64(name):
         return np.asarray(d[name], dtype=np.float64)
 
-    def cloud_table(name) -> CloudTable:
-        g = cloud_group(name)
-        cl = a[g]
-        pts, ctl, cost, paths = (f64(f"{g}/{k}") for k in ("points", "controls", "cost", "paths"))
-        margin = f64(f"{g}/margin") if f"{g}/margin" in d else None
-        K = _number(path, g, cl, "segments", positive=True, integer=True)
-        try:
-            s_lo, s_hi, s_pts = slice_grid(a, g)
-        except LayoutProblem as e:
-            raise ArtifactError(path, e.check, e.detail) from None
-        axes = _axes_list(_json(path, g, cl, "slice_axes"))
-        if axes is None or axes != (symmetry["velocity_axes"] if s_pts else ()):
-            raise ArtifactError(path, "slices", f"{g}@slice_axes {cl['slice_axes']!r}: expected the model's velocity "
-                                                f"axes {list(symmetry['velocity_axes'])} (none for one slice)")
-        P = math.prod(s_pts)
-        checks = [   # shapes were checked against the layout before the read; re-asserted where used
-            (pts.ndim == 3 and pts.shape[0] == P and pts.shape[2] == n and pts.shape[1] > 0,
-             f"{g}/points has shape {pts.shape}"),
-            (ctl.shape == (pts.shape[1], K, m), f"{g}/controls has shape {ctl.shape}, expected "
-                                                f"({pts.shape[1]}, {K}, {m})"),
-            (cost.shape == pts.shape[:2], f"{g}/cost has shape {cost.shape}"),
-            (paths.ndim == 4 and paths.shape[:2] == pts.shape[:2] and paths.shape[2] >= 2 and paths.shape[3] == n,
-             f"{g}/paths has shape {paths.shape}, expected ({P}, {pts.shape[1]}, S >= 2, {n})"),
-            (margin is None or margin.shape == pts.shape[:2], f"{g}/margin has shape "
-                                                              f"{None if margin is None else margin.shape}"),
-        ]
-        for ok, why in checks:
-            if not ok:
-                raise ArtifactError(path, "layout", why)
-        for k, arr in (("points", pts), ("controls", ctl), ("cost", cost), ("paths", paths), ("margin", margin)):
-            if arr is not None:
-                _finite(path, "finite", f"{g}/{k}", arr)
-        _within(path, "bounds", f"{g}/controls", ctl, lo, hi)
-        delta_s = _number(path, g, cl, "delta_s", positive=True)
-        time_s = _number(path, g, cl, "time_s", positive=True)
-        sel = cl.get("selection")
-        if sel not in SELECTIONS:
-            raise ArtifactError(path, "attributes", f"{g}@selection is {sel!r}; expected one of {SELECTIONS}")
-        for arr in (pts, ctl, cost, paths, margin):
-            if arr is not None:
-                arr.setflags(write=False)      # decisions hand out views: nobody may edit the tables
-        return CloudTable(name=name, points=pts, controls=ctl, cost=cost, paths=paths, slice_axes=axes,
-                          slice_lower=s_lo, slice_upper=s_hi, slice_points=s_pts, selection=sel,
-                          delta_s=float(delta_s), segments=int(K), time_s=float(time_s), margin=margin, attrs=cl)
-
-    def value_table(name) -> ValueTable:
-        g = value_group(name)
-        val = a[g]
-        try:
-            grid = GridSpec.from_attrs(val)
-        except (KeyError, ValueError, TypeError) as e:
-            raise ArtifactError(path, "grid", f"{g} grid attributes: {e}") from None
-        if not (all(math.isfinite(v) for v in grid.lower + grid.upper) and
-                all(isinstance(p, bool) for p in val["periodic"])):
-            raise ArtifactError(path, "grid", f"{g}@lower/upper must be finite, {g}@periodic booleans")
-        axes = _axes_list(_json(path, g, val, "state_axes"))
-        if (axes is None or len(axes) != grid.ndim or any(not 0 <= x < n for x in axes)
-                or list(axes) != sorted(set(axes)) or not set(symmetry["pose_axes"]) <= set(axes)):
-            raise ArtifactError(path, "grid", f"{g}@state_axes {val['state_axes']!r}: expected {grid.ndim} increasing "
-                                              f"state indices in [0, {n}) holding the pose axes "
-                                              f"{list(symmetry['pose_axes'])}")
-        V = f64(f"{g}/V")
-        if V.shape != grid.shape:
-            raise ArtifactError(path, "layout", f"{g}/V has shape {V.shape}, grid says {grid.shape}")
-        _finite(path, "finite", f"{g}/V", V)
-        V_T = d.get(f"{g}/V_T")
-        if V_T is not None:
-            _finite(path, "finite", f"{g}/V_T", V_T)
-        kind = val.get("kind")
-        if kind not in VALUE_KINDS:
-            raise ArtifactError(path, "attributes", f"{g}@kind is {kind!r}; expected one of {VALUE_KINDS}")
-        v_max = _number(path, g, val, "v_max", positive=True)
-        times_s = None
-        if "times_s" in val:
-            times_s = np.asarray(val["times_s"], dtype=np.float64)
-            _finite(path, "attributes", f"{g}@times_s", times_s)
-        target = _json(path, g, val, "target_json")
-        rc = _json(path, g, val, "running_cost_json")
-        dp = _json(path, g, val, "dp_model_json")
-        if not isinstance(rc, dict):
-            raise ArtifactError(path, "attributes", f"{g}@running_cost_json is not a JSON object")
-        if not (isinstance(dp, dict) and isinstance(dp.get("name"), str) and isinstance(dp.get("parameters"), dict)):
-            raise ArtifactError(path, "attributes", f"{g}@dp_model_json is not {{name, parameters}}")
-        V.setflags(write=False)
-        return ValueTable(name=name, grid=grid, state_axes=axes, V=V, kind=kind, v_max=float(v_max), target=target,
-                          running_cost_json=val["running_cost_json"], V_T=V_T, times_s=times_s, dp_model=dp,
-                          compiled_obstacles=_compiled_obstacles(path, g, val), attrs=val)
-
     cname, vname = rt.get("cloud"), rt.get("value")
     if cname not in manifest["clouds"] or vname not in manifest["values"]:
         raise ArtifactError(path, "manifest", f"/runtime@cloud {cname!r} / @value {vname!r} are not in the manifest")
-    clouds = LazyTables(manifest["clouds"], _guarded(path, cloud_table))
-    values = LazyTables(manifest["values"], _guarded(path, value_table))
+    own = channel_tables(manifest)          # read below with their channel's model
+    clouds = LazyTables({k: e for k, e in manifest["clouds"].items() if ("clouds", k) not in own},
+                        _guarded(path, cloud_table))
+    values = LazyTables({k: e for k, e in manifest["values"].items() if ("values", k) not in own},
+                        _guarded(path, value_table))
+    channels = {name: _channel(path, a, name, entry, make_readers) for name, entry in
+                manifest.get("channels", {}).items()}
     default_cloud, default_value = clouds[cname], values[vname]     # checked now, lazy or not
     if not lazy:                                                    # eager: every table checked at load
         clouds = {k: clouds[k] for k in clouds}
@@ -510,4 +603,5 @@ def _tables(path, art, lazy=False) -> Tables:
                   manifest=manifest, control_levels=levels, fallback_controls=fb_ctl, fallback_point=fb_pt,
                   budget_us=float(budget_us), chunk_size=int(chunk_size), attrs=attrs, time_to_reach=ttr,
                   backward=backward, compiled_obstacles=default_value.compiled_obstacles,
-                  obstacle_margin_m=float(margin), replan_s=float(replan), signed_by=art.signed_by, lazy=lazy)
+                  obstacle_margin_m=float(margin), replan_s=float(replan), signed_by=art.signed_by, lazy=lazy,
+                  channels=channels)

@@ -206,7 +206,10 @@ def plot_mission(path, result, tables, scenario, title: str = "") -> None:
 
     vel = _velocity_names(result, tables)
     ctrls = _controls(result)
-    rows = max(1, len(vel) + len(ctrls))
+    dep = getattr(result, "depth", None)          # the depth channel: depth and pitch rows, stern limits
+    if dep:
+        vel = [v for v in vel if v not in ("z", "theta", "w", "q", "depth_target")]
+    rows = max(1, len(vel) + len(ctrls) + (2 if dep else 0))
     h = getattr(result, "hybrid", None)
     colours: dict = {}
     if h is None:
@@ -304,8 +307,30 @@ def plot_mission(path, result, tables, scenario, title: str = "") -> None:
         a.set_ylabel(name, fontsize=8)
         a.grid(alpha=0.3)
         row += 1
+    if dep:
+        a = fig.add_subplot(gs[row, 1], sharex=first)
+        first = first or a
+        a.plot(t, log["z"], color="tab:blue", lw=1.1, label="depth")
+        zt = np.asarray(log["depth_target"], float)
+        a.step(t, zt, where="post", color="tab:orange", lw=0.9, label="target")
+        b = float(dep["hold_band_m"])
+        a.fill_between(t, zt - b, zt + b, step="post", color="tab:orange", alpha=0.15, label=f"±{b:g} m")
+        a.invert_yaxis()
+        a.set_ylabel("z [m, down]", fontsize=8)
+        a.grid(alpha=0.3)
+        a.legend(loc="best", fontsize=7)
+        row += 1
+        a = fig.add_subplot(gs[row, 1], sharex=first)
+        a.plot(t, log["theta"], color="tab:blue", lw=1)
+        for v in (-dep["pitch_max_rad"], dep["pitch_max_rad"]):
+            a.axhline(v, color="tab:red", ls="--", lw=0.8)
+        a.set_ylabel("theta [rad]", fontsize=8)
+        a.grid(alpha=0.3)
+        row += 1
     lo = list(getattr(result, "control_lower", []) or [])
     hi = list(getattr(result, "control_upper", []) or [])
+    if dep:
+        lo, hi = lo + [-dep["stern_max_rad"]], hi + [dep["stern_max_rad"]]
     names = [c for c in _controls(result)]
     for j, name in enumerate(names):
         a = fig.add_subplot(gs[row, 1], sharex=first)

@@ -83,7 +83,28 @@ def artifact_summary(tables) -> dict:
         "backward": tables.backward,
         "compiled_obstacles": [list(o) for o in tables.compiled_obstacles],
         "method": va.get("method"),
+        "channels": {name: _channel_summary(tables, ch) for name, ch in (getattr(tables, "channels", None) or {}).items()},
     }
+
+
+def _channel_summary(tables, ch) -> dict:
+    """A decoupled channel (the depth channel): its model, tables, limits and build figures."""
+    V, g = ch.value.V, ch.value.grid
+    reach = V < ch.value.v_max
+    at = tables.attrs.get(f"/channels/{ch.name}", {})
+    va = ch.value.attrs
+    return {"model": ch.model_name, "parameters": ch.model_parameters, "states": list(ch.state_names),
+            "controls": list(ch.control_names), "limits": dict(ch.limits),
+            "cloud": {"slices": ch.cloud.n_slices, "points": int(ch.cloud.points.shape[1]),
+                      "delta_s": ch.cloud.delta_s, "segments": ch.cloud.segments,
+                      "slice_axes": [ch.state_names[a] for a in ch.cloud.slice_axes],
+                      "hausdorff_estimate": ch.cloud.attrs.get("hausdorff_estimate")},
+            "value": {"kind": ch.value.kind, "shape": list(g.shape), "lower": list(g.lower), "upper": list(g.upper),
+                      "iterations": va.get("iterations"), "residual": va.get("residual"),
+                      "converged": va.get("converged"), "reachable_fraction": float(reach.mean())},
+            "runtime": {"budget_us": ch.budget_us, "replan_s": ch.replan_s,
+                        "fallback_control": [float(x) for x in ch.fallback_control]},
+            "build_seconds": at.get("seconds")}
 
 
 def format_summary(s: dict) -> str:
@@ -122,6 +143,14 @@ def format_summary(s: dict) -> str:
         f"  build         {b['seconds']:.1f} s (cloud {b['cloud_seconds']:.1f} s, value {b['value_seconds']:.1f} s) "
         f"on {b['devices']} {b['platform']} device(s), {b['dtype']}, jax {b['jax_version']}",
     ]
+    for name, ch in (s.get("channels") or {}).items():
+        cv, cc, lim = ch["value"], ch["cloud"], ch["limits"]
+        lines.append(f"  channel {name:<6}{ch['model']} ({', '.join(ch['states'])}; {', '.join(ch['controls'])}): "
+                     f"cloud {cc['points']} points x {cc['slices']} slices over ({', '.join(cc['slice_axes'])}), "
+                     f"Δ = {cc['delta_s']} s; value {cv['kind']} on {' x '.join(map(str, cv['shape']))}, "
+                     f"{cv['iterations']} sweeps ({'converged' if cv['converged'] else 'NOT converged'}); limits "
+                     + ", ".join(f"{k} {v:g}" for k, v in lim.items())
+                     + f"; replan {ch['runtime']['replan_s']} s, budget {ch['runtime']['budget_us']:.0f} µs")
     if s["finite_horizon"]:
         lines.append(f"  V_T           {s['finite_horizon']['tables']} tables, time to go "
                      f"{s['finite_horizon']['times_s']} s (the runtime steps on V_(T-Δ))")

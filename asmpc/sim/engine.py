@@ -225,6 +225,9 @@ class Agent:
         self.ras_left, self.ras_plan, self.ras_k, self.ras_remaining, self.corrections = 0, None, -1, 0.0, 0
         self.state_names = tuple(plant.model.state_names)
         self.control_names = tuple(plant.model.control_names)
+        # the depth channel (asmpc/sim/depth_loop.py): a DepthLoop when the tables have one and the
+        # scenario has [depth]; it flies the vertical plane and couples it to this plant
+        self.depth = None
 
     # -- lifecycle ---------------------------------------------------------------------------
     def begin(self, field: CurrentField, wall0: float, max_wall_s) -> None:
@@ -269,6 +272,8 @@ class Agent:
                      **{nm: [math.nan] for nm in self.control_names},
                      **{f"{nm}_cmd": [math.nan] for nm in self.control_names},
                      "current_x": [c0[0]], "current_y": [c0[1]], "waypoint": [0], "step": [0]}
+        if self.depth is not None:
+            self.depth.begin()
         self._leg_start_value()
         self._check_waypoints()
 
@@ -476,7 +481,17 @@ class Agent:
         p = self.plant
         k = self.k
         noise = self.p_std * math.sqrt(h) * self.rng.standard_normal(self.n)
+        if self.depth is not None:          # the planes coupled: the plant's own surge speed at the start
+            x0 = p.x.copy()
+            surge = float(x0[self.depth.surge_axis])
+            cth = self.depth.cos_pitch()
         info = p.step(u, h, self.field, noise)
+        if self.depth is not None:
+            # the water-relative horizontal displacement is the body's forward motion times cos θ
+            c = self.field.at(float(x0[self.ix]), float(x0[self.iy]))
+            for ax, cc in ((self.ix, c[0]), (self.iy, c[1])):
+                p.x[ax] = x0[ax] + cc * h + cth * (p.x[ax] - x0[ax] - cc * h)
+            self.depth.advance(h, k, surge)
         self.t += h
         seg[1] -= 1
         if seg[1] <= 0:
@@ -550,7 +565,8 @@ class Agent:
             steps=self.steps, sim_time_s=self.t, realized_cost=float(p.cost), predicted_cost=pred,
             collisions=self.collisions, min_clearance_m=self.clearance, step_us=us, budget_us=budget,
             overruns=int(np.sum(us > budget)), statuses=self.statuses,
-            log={c: np.asarray(v, float) for c, v in self.rows.items()}, records=self.records,
+            log={c: np.asarray(v, float) for c, v in
+                 {**self.rows, **({} if self.depth is None else self.depth.rows)}.items()}, records=self.records,
             stop_reason=self.stop_reason, margin_relaxed_steps=self.relaxed,
             n_waypoints=len(self.waypoints), waypoints_reached=min(self.k, len(self.waypoints)),
             waypoints=[tuple(w) for w in self.waypoints], leg_starts=list(self.leg_starts),
@@ -567,7 +583,9 @@ class Agent:
                 "sweeps": self.hybrid.manager.sweeps if self.hybrid is not None else self.sweeps,
                 "sensed_circles": list(self.sensed)},
             hybrid=None if self.hybrid is None else self.hybrid.summary(),
-            plant_parameter_scale=dict(getattr(p, "parameter_scale", {}) or {}))
+            plant_parameter_scale=dict(getattr(p, "parameter_scale", {}) or {}),
+            depth=None if self.depth is None else self.depth.summary(self.rows["t"]),
+            depth_log=None if self.depth is None else {c: np.asarray(v, float) for c, v in self.depth.rows.items()})
 
     def _observed(self):
         obs = getattr(self.controller, "observer", None)
@@ -622,8 +640,22 @@ def make_agent(controller, model, running_cost, scenario, name="vehicle") -> Age
     plant = Plant.from_config(model, running_cost, getattr(scenario, "plant", None))
     sym = getattr(model, "symmetry", None)
     axes = tuple(sym.pose_axes) if sym is not None and len(getattr(sym, "pose_axes", ())) >= 3 else (0, 1, 2)
-    return Agent(name, controller, plant, scenario, pose_axes=axes,
-                 nominal_speed_mps=nominal_speed(scenario, model))
+    agent = Agent(name, controller, plant, scenario, pose_axes=axes,
+                  nominal_speed_mps=nominal_speed(scenario, model))
+    dm = getattr(scenario, "depth", None)
+    chans = getattr(getattr(controller, "tables", None), "channels", None) or {}
+    if dm is not None:
+        if "depth" not in chans:
+            raise ValueError("the scenario has [depth] but the tables hold no depth channel (build them from a "
+                             "vehicle config with a [depth] section, e.g. examples/lauv_depth.toml)")
+        from asmpc.online.depth import DepthController
+        from asmpc.sim.depth_loop import DepthLoop
+        vel = tuple(getattr(sym, "velocity_axes", ()) or ())
+        depths = [w.depth_m for w in (getattr(scenario, "waypoints", ()) or ())] or [None]
+        noise = getattr(scenario, "noise", None)
+        agent.depth = DepthLoop(DepthController(controller.tables), dm, depths,
+                                surge_axis=vel[0] if vel else 3, seed=noise.seed if noise else 0)
+    return agent
 
 
 def run_mission(controller, model, running_cost, scenario, *, max_wall_s: float | None = None) -> MissionResult:

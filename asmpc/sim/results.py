@@ -87,6 +87,9 @@ class MissionResult:
     hybrid: dict | None = None              # [sensor] with the automata: asmpc.sim.hybrid.HybridRun.summary()
     #: the plant's model error flown: {parameter: factor} ({} = the nominal model; asmpc.sim.plant)
     plant_parameter_scale: dict = field(default_factory=dict)
+    #: the depth channel's figures (asmpc.sim.depth_loop.DepthLoop.summary) and its log columns, or None
+    depth: dict | None = None
+    depth_log: dict | None = field(default=None, repr=False)
 
     @property
     def leg_time_ratio(self) -> list:
@@ -146,6 +149,8 @@ class MissionResult:
             "transitions": None if self.hybrid is None else list(self.hybrid["transitions"]),
             "clearance_below_safety_distance": None if self.hybrid is None else
             bool(math.isfinite(self.min_clearance_m) and self.min_clearance_m < float(self.hybrid["safety_distance_m"])),
+            # the depth channel (docs/depth.md): None without one
+            "depth": self.depth,
             "hybrid": None if self.hybrid is None else {
                 k: v for k, v in self.hybrid.items()
                 if k not in ("final_mode", "safety_distance_m", "transitions", "contours") and not k.startswith("_")},
