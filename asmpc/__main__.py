@@ -1,4 +1,4 @@
-"""``python -m asmpc {build,run,identify,inspect} ...``: the tools as one click group."""
+"""``python -m asmpc {build,run,identify,inspect,experiment} ...``: the tools as one click group."""
 
 from __future__ import annotations
 
@@ -18,7 +18,8 @@ def main() -> None:
     @click.version_option(__version__, prog_name="asmpc")
     def group():
         """AS-MPC tools: compile tables (build), fly a mission (run), identify a model from a log
-        (identify), verify and summarise an artifact (inspect). `python -m asmpc COMMAND --help` for each."""
+        (identify), verify and summarise an artifact (inspect), run the conventional-MPC formation
+        experiments (experiment). `python -m asmpc COMMAND --help` for each."""
 
     @click.command("inspect", context_settings={"ignore_unknown_options": True, "allow_extra_args": True,
                                                 "help_option_names": []}, add_help_option=False)
@@ -43,6 +44,16 @@ def main() -> None:
             identify_main(args=args, prog_name="python -m asmpc identify")
 
     group.add_command(identify, "identify")
+
+    @click.command("experiment", context_settings={"ignore_unknown_options": True, "allow_extra_args": True,
+                                                   "help_option_names": []}, add_help_option=False)
+    @click.argument("args", nargs=-1, type=click.UNPROCESSED)
+    def experiment(args):
+        """Conventional-MPC formation experiments, Tables 4.2/4.3 (asmpc-experiment; --help)."""
+        from asmpc.experiment_cli import main as experiment_main
+        experiment_main(args=list(args), prog_name="python -m asmpc experiment")
+
+    group.add_command(experiment, "experiment")
     group.add_command(inspect, "inspect")
     group(prog_name="python -m asmpc")
 

@@ -66,3 +66,10 @@ def identify() -> None:
         return
     from asmpc.cli import identify_main
     _output_guard(identify_main)
+
+
+def experiment() -> None:
+    """asmpc-experiment table-4.2|table-4.3 ...: the conventional-MPC formation experiments."""
+    require_offline("asmpc-experiment")
+    from asmpc.experiment_cli import main
+    _output_guard(main)

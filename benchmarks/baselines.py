@@ -1,8 +1,8 @@
 """Baselines measured against the AS-MPC step by ``make bench`` (bench extra only).
 
-- ``OsqpLinearMpc``: the condensed linear MPC of SPEC §10 / thesis Ch. 4 (planar vehicle
-  with time constant τ, ξ = [x y vx vy]), QP min UᵀHU + 2fᵀU s.t. bounds, solved by OSQP,
-  set up once and warm-started, updating only q (and the bounds) each step.
+- ``OsqpLinearMpc`` (from :mod:`asmpc.baselines`): the condensed linear MPC of SPEC §10 / thesis
+  Ch. 4 (planar vehicle with time constant τ, ξ = [x y vx vy]), QP min UᵀHU + 2fᵀU s.t. bounds,
+  solved by OSQP, set up once and warm-started, updating only q each step.
 - ``CasadiNmpc``: a multiple-shooting NMPC of the unicycle mission (CasADi + IPOPT, RK4,
   N steps of 0.1 s), warm-started from the previous solution.
 """
@@ -12,50 +12,8 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import scipy.linalg
-import scipy.sparse as sp
 
-
-class OsqpLinearMpc:
-    def __init__(self, horizon: int, T: float = 0.1, tau: float = 1.0, q=10.0, r=0.1, u_max=10.0):
-        import osqp
-        A = np.array([[0, 0, 1, 0], [0, 0, 0, 1], [0, 0, -1 / tau, 0], [0, 0, 0, -1 / tau]], float)
-        B = np.array([[0, 0], [0, 0], [1 / tau, 0], [0, 1 / tau]], float)
-        M = scipy.linalg.expm(np.block([[A, B], [np.zeros((2, 6))]]) * T)
-        Phi, Psi = M[:4, :4], M[:4, 4:]
-        n, m, N = 4, 2, horizon
-        self.N, self.Phi, self.Psi = N, Phi, Psi
-        Aa = np.zeros((n * N, n))
-        Bb = np.zeros((n * N, m * N))
-        P = np.eye(n)
-        for k in range(N):
-            P = Phi @ P if k else Phi.copy()
-            Aa[k * n:(k + 1) * n] = P
-            for j in range(k + 1):
-                Bb[k * n:(k + 1) * n, j * m:(j + 1) * m] = np.linalg.matrix_power(Phi, k - j) @ Psi
-        C = np.zeros((2, 4))
-        C[0, 0] = C[1, 1] = 1.0
-        Cb = np.kron(np.eye(N), C)
-        self.Aa, self.Bb, self.Cb = Aa, Bb, Cb
-        Qb = np.kron(np.eye(N), q * np.eye(2))
-        Rb = np.kron(np.eye(N), r * np.eye(m))
-        self.G = Cb @ Bb
-        self.Qb = Qb
-        H = self.G.T @ Qb @ self.G + Rb
-        self.solver = osqp.OSQP()
-        q0 = np.zeros(m * N)
-        self.solver.setup(P=sp.csc_matrix(2 * np.triu(H)), q=q0, A=sp.identity(m * N, format="csc"),
-                          l=-u_max * np.ones(m * N), u=u_max * np.ones(m * N), warm_start=True, verbose=False,
-                          eps_abs=1e-5, eps_rel=1e-5, polish=False)
-
-    def step(self, x, yref):
-        """One MPC step from state x (4,) tracking yref (N, 2); returns (u0, seconds)."""
-        t0 = time.perf_counter()
-        e = self.Cb @ (self.Aa @ x) - yref.ravel()
-        self.solver.update(q=2 * self.G.T @ self.Qb @ e)
-        res = self.solver.solve()
-        dt = time.perf_counter() - t0
-        return res.x[:2], dt
+from asmpc.baselines import OsqpLinearMpc  # noqa: F401  (re-exported for bench_online.py)
 
 
 def run_osqp(horizon: int, steps: int = 300):
