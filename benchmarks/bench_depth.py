@@ -1,6 +1,6 @@
 """The depth channel: its step time and a seeded suite of depth changes (issue 12; docs/depth.md).
 
-    python benchmarks/bench_depth.py --tables build/lauv_depth.h5 [--runs 200] [--seed 0] [--json]
+    python benchmarks/bench_depth.py --tables build/lauv_depth.h5 [--runs 200] [--missions 100] [--seed 0] [--json]
 
 1. Step time: DepthController.step at random states and targets (--repeats), median and p99
    of wall time and of this thread's CPU time (a loaded host preempts; the CPU time is the
@@ -11,6 +11,8 @@
    sensor noise 2 cm. Per run: settling time into ±0.5 m, the largest error after settling, the
    largest error from 10 s after settling, the largest |θ| against the limit, samples outside
    the depth band. Reported as p50 / p90 / max, with the runs that did not hold the band listed.
+3. Missions: --missions random transits of the LAUV with depth changes on the coupled plant
+   (horizontal controller + depth channel), see :func:`missions`.
 """
 
 from __future__ import annotations
@@ -116,17 +118,66 @@ def suite(tables, runs: int, seed: int, dt: float = 0.05, kind: str = "interior"
             "fallback_decisions": int(sum(r["fallbacks"] for r in rows))}
 
 
+def missions(tables, config: str, n: int, seed: int) -> dict:
+    """``n`` random transits of 2-4 legs (60-160 m each, any direction) on the coupled plant:
+    each waypoint's depth moves up to ±20 m from the previous one within 2-48 m, the start depth is
+    drawn apart (3-45 m), position and depth sensor noise. Reached, held, settling, limits."""
+    from asmpc.config import load_scenario_config, load_vehicle_config
+    from asmpc.sim.engine import run_mission
+    cfg = load_vehicle_config(config)
+    rng = np.random.default_rng(seed)
+    rows = []
+    for i in range(n):
+        z = rng.uniform(2, 45)
+        wps, px, py = [], 0.0, 0.0
+        for _ in range(int(rng.integers(2, 5))):
+            ang, L = rng.uniform(-np.pi, np.pi), rng.uniform(60, 160)
+            px, py = px + L * np.cos(ang), py + L * np.sin(ang)
+            z = float(np.clip(z + rng.uniform(-20, 20), 2, 48))
+            wps.append(f"[[mission.waypoints]]\nx = {px:.2f}\ny = {py:.2f}\ndepth_m = {z:.2f}\n")
+        z0 = rng.uniform(3, 45)
+        text = (f"[mission]\nstart = [0.0, 0.0, {rng.uniform(-3, 3):.3f}, 1.2, 0.0]\ntime_limit_s = 900.0\n"
+                f"sim_dt_s = 0.05\nposition_tolerance_m = 3.0\n" + "".join(wps) +
+                f"[depth]\nstart = [{z0:.2f}, 0.0, 0.0, 0.0]\nsensor_std = [0.02, 0.002, 0.002, 0.002]\n"
+                f"[noise]\nseed = {i}\nsensor_std = [0.1, 0.1, 0.01, 0.01, 0.005]\n")
+        sc = load_scenario_config(f"<missions {seed}/{i}>", 5, text=text, model=cfg.model)
+        r = run_mission(Controller(tables), cfg.model, cfg.cost, sc)
+        d = r.depth
+        rows.append({"reached": r.reached, "held": d["held"], "targets": d["targets"],
+                     "pitch": d["max_abs_pitch_rad"], "over": d["pitch_limit_exceeded_samples"],
+                     "band": d["outside_depth_band_samples"],
+                     "fallbacks": d["steps"] - d["statuses"].get("ok", 0) - d["statuses"].get("budget_exceeded", 0)})
+    legs = [g for r in rows for g in r["targets"]]
+    unsettled = [g for g in legs if g["settle_s"] is None]
+    late = [g["max_error_late_m"] for g in legs if g["max_error_late_m"] is not None]
+    st = [g["settle_s"] for g in legs if g["settle_s"] is not None]
+    q = lambda v: {"p50": float(np.percentile(v, 50)), "p90": float(np.percentile(v, 90)),   # noqa: E731
+                   "max": float(np.max(v))} if len(v) else None
+    return {"missions": n, "seed": seed, "reached": int(sum(r["reached"] for r in rows)),
+            "held": int(sum(r["held"] for r in rows)), "legs": len(legs), "unsettled_legs": len(unsettled),
+            "unsettled_changes_m": [round(abs(g["target_m"] - g["from_m"]), 1) for g in unsettled],
+            "unsettled_leg_s": [round(g["duration_s"], 1) for g in unsettled],
+            "settle_s": q(st), "max_error_late_m": q(late), "max_abs_pitch_rad": max(r["pitch"] for r in rows),
+            "pitch_exceeded_samples": int(sum(r["over"] for r in rows)),
+            "outside_band_samples": int(sum(r["band"] for r in rows)),
+            "fallback_decisions": int(sum(r["fallbacks"] for r in rows))}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--tables", default="build/lauv_depth.h5", help="an artifact with a depth channel")
     ap.add_argument("--repeats", type=int, default=2000, help="step-time samples (default 2000)")
     ap.add_argument("--runs", type=int, default=200, help="depth changes in the suite (default 200)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--missions", type=int, default=100, help="random coupled transits (default 100; 0: none)")
+    ap.add_argument("--config", default="examples/lauv_depth.toml", help="the vehicle config of --tables")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     a = ap.parse_args()
     t = load_tables(a.tables)
     out = {"step": step_times(t, a.repeats, a.seed), "suite": suite(t, a.runs, a.seed),
            "edge": suite(t, max(1, a.runs // 4), a.seed, kind="edge")}
+    if a.missions > 0:
+        out["missions"] = missions(t, a.config, a.missions, a.seed)
     if a.json:
         print(json.dumps(out, indent=1))
         return
@@ -144,6 +195,14 @@ def main() -> None:
         print(f"  max |pitch| rad {f(su['max_abs_pitch_rad'], '.3f')} (limit {su['pitch_max_rad']:.3f}); runs over "
               f"the pitch limit {su['pitch_exceeded_runs']} {su['pitch_exceeded'][:20]}, outside the depth band "
               f"{su['outside_band_runs']}; fallback decisions {su['fallback_decisions']}")
+    m = out.get("missions")
+    if m:
+        print(f"missions {m['missions']} coupled transits (seed {m['seed']}): reached {m['reached']}, depth held "
+              f"{m['held']}; {m['unsettled_legs']}/{m['legs']} legs ended before settling (changes m "
+              f"{m['unsettled_changes_m']}, leg s {m['unsettled_leg_s']})")
+        print(f"  settle s {f(m['settle_s'], '.1f')}; error from 10 s after settling m {f(m['max_error_late_m'])}; "
+              f"max |pitch| {m['max_abs_pitch_rad']:.3f}; samples over the pitch limit {m['pitch_exceeded_samples']}, "
+              f"outside the band {m['outside_band_samples']}; fallback decisions {m['fallback_decisions']}")
 
 
 if __name__ == "__main__":

@@ -371,3 +371,12 @@ def test_the_depth_step_pulls_in_no_heavy_module(depth_tables):
             "{'jax', 'jaxlib', 'scipy', 'osqp', 'click', 'matplotlib', 'tqdm'}))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "True []", out
+
+
+def test_the_fallback_prediction_starts_from_the_middle_slice(depth_tables):
+    """The fallback (rudder centred) is predicted from the middle of the velocity grid, r0 = 0: it
+    stays straight (slice 0 started at r0 = -0.6 rad/s and predicted a turn)."""
+    t, _, _ = depth_tables
+    assert t.fallback_point[4] == 0.0 and abs(t.fallback_point[1]) < 1e-12 and t.fallback_point[0] > 0
+    from asmpc.offline.cloud import middle_slice
+    assert t.attrs["/runtime"]["fallback_slice"] == middle_slice(t.cloud.slice_points)

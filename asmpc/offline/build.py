@@ -143,9 +143,10 @@ def build_tables(cfg: VehicleConfig, out: str | os.PathLike, *, progress: bool =
     bound = eps * h.delta_s * float(np.exp(cfg.model.lipschitz_x() * h.delta_s))
     d_h = hausdorff_distance(sliced.points[mid], ref.points[0], cfg.model.heading_axes, cfg.cloud.heading_scale_m)
     fb_seq = np.tile(np.asarray(cfg.runtime.fallback_control, float), (h.segments, 1))[None]
-    # the fallback end state from the first slice's start (the unicycle: the origin)
+    # the fallback end state from the middle slice's start (the unicycle: the origin; an AUV: the
+    # middle of its velocity grid, r0 = 0 for a symmetric one -- slice 0 would predict a turn at r0 = r_min)
     fb_paths, _ = integrate_sequences(cfg.model, cfg.cost, fb_seq, h.segment_s, h.substeps_per_segment,
-                                      initial_states=x0[:1])
+                                      initial_states=x0[mid:mid + 1])
     t_cloud = time.perf_counter() - t0
     N = sliced.points.shape[1]
     say(f"cloud: {N} points per slice after merging, {P} slice(s) ({t_cloud:.1f} s); "
@@ -265,7 +266,7 @@ def build_tables(cfg: VehicleConfig, out: str | os.PathLike, *, progress: bool =
         "/runtime": {"budget_us": cfg.runtime.budget_us, "chunk_size": cfg.runtime.chunk_size,
                      "obstacle_margin_m": cfg.runtime.obstacle_margin_m,
                      "replan_s": h.delta_s if cfg.runtime.replan_s is None else cfg.runtime.replan_s,
-                     "cloud": cname, "value": vname, "fallback_slice": 0},
+                     "cloud": cname, "value": vname, "fallback_slice": mid},
         "/controls": {"levels_per_axis": np.asarray(cfg.control_levels, np.int64)},
         "/build": {"seconds": seconds, "cloud_seconds": t_cloud, "value_seconds": value.seconds,
                    "stencil_seconds": value.stencil_seconds, "devices": value.devices,
