@@ -367,6 +367,8 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
         click.echo(f"warning: {scenario}: {msg}", err=True)
     for msg in _depth_problems(sc, tables, config, tables_path):
         _fail(f"{scenario}: {msg}")
+    for msg in _depth_warnings(sc, tables):
+        click.echo(f"warning: {scenario}: {msg}", err=True)
     problems = mission_problems(sc, ctl.obstacle_margin_m, sc.position_tolerance_m)
     if problems:
         _fail(f"{scenario}: {problems[0]} (obstacles are world-frame circles; start outside every obstacle "
@@ -461,9 +463,11 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
         why = "" if out.get("final_mode") else " (--max-wall-s)"
         click.echo(f"stopped: {out['stop_reason']}{why}", err=True)
     dep = out.get("depth") or {}
-    broke = dep.get("outside_depth_band_samples", 0) or dep.get("pitch_limit_exceeded_samples", 0)
+    band_n, pitch_n = dep.get("outside_depth_band_samples", 0), dep.get("pitch_limit_exceeded_samples", 0)
+    broke = band_n + pitch_n
     if broke:
-        click.echo(f"depth channel: the depth band or the pitch limit was left on {broke} sample(s)", err=True)
+        click.echo(f"depth channel: outside the depth band on {band_n} sample(s), beyond the pitch limit on "
+                   f"{pitch_n} sample(s)", err=True)
     sys.exit(0 if res.reached and not res.collisions and not broke else 1)     # as a campaign counts a run
 
 
@@ -485,10 +489,37 @@ def _depth_problems(sc, tables, config, tables_path) -> list:
     pm = lim.get("pitch_max_rad", math.inf)
     if abs(dm.start[1]) > pm:
         out.append(f"depth.start theta = {dm.start[1]:g} rad: expected |theta| <= the pitch limit {pm:g} rad")
+    g = chans["depth"].value.grid
+    names = chans["depth"].state_names
+    for i in (2, 3):          # w, q: the value grid's range (theta is bounded by the pitch limit above)
+        if not g.lower[i] <= dm.start[i] <= g.upper[i]:
+            out.append(f"depth.start {names[i]} = {dm.start[i]:g}: expected a value within the depth tables' grid "
+                       f"[{g.lower[i]:g}, {g.upper[i]:g}]")
+    cl = chans["depth"].cloud
+    seg = cl.delta_s / cl.segments
+    if sc.sim_dt_s > seg * (1 + 1e-9):
+        out.append(f"mission.sim_dt_s = {sc.sim_dt_s:g} s: expected a plant step <= one control segment of the "
+                   f"depth channel ({seg:g} s)")
     for i, w in enumerate(getattr(sc, "waypoints", ()) or ()):
         if w.depth_m is not None and not lo <= w.depth_m <= hi:
             out.append(f"mission.waypoints[{i}].depth_m = {w.depth_m:g} m: expected a depth within the channel's "
                        f"band [{lo:g}, {hi:g}] m")
+    return out
+
+
+def _depth_warnings(sc, tables) -> list:
+    """Depth targets that the mission may well break a limit on (said before flying)."""
+    dm, chans = getattr(sc, "depth", None), getattr(tables, "channels", None) or {}
+    if dm is None or "depth" not in chans:
+        return []
+    lim = chans["depth"].limits
+    lo, hi = lim.get("depth_min_m", -math.inf), lim.get("depth_max_m", math.inf)
+    out = []
+    for i, w in enumerate(getattr(sc, "waypoints", ()) or ()):
+        if w.depth_m is not None and (w.depth_m - lo < dm.hold_band_m or hi - w.depth_m < dm.hold_band_m):
+            out.append(f"mission.waypoints[{i}].depth_m = {w.depth_m:g} m is within depth.hold_band_m "
+                       f"({dm.hold_band_m:g} m) of the depth band [{lo:g}, {hi:g}] m: an overshoot or the noise "
+                       "may leave the band (exit 1)")
     return out
 
 

@@ -708,8 +708,8 @@ def _model(r: _Reader, channel: str | None = None):
     name = m.string("name", choices=sorted(MODELS))
     cls = MODELS[name]
     from asmpc.online.tables import CHANNEL_INVARIANCE, SUPPORTED_INVARIANCE   # the runtime's own rules
-    if channel is not None and cls.invariance != CHANNEL_INVARIANCE:
-        fit = sorted(k for k, c in MODELS.items() if c.invariance == CHANNEL_INVARIANCE)
+    if channel is not None and getattr(cls, "channel", None) != channel:
+        fit = sorted(k for k, c in MODELS.items() if getattr(c, "channel", None) == channel)
         raise m.error("name", name, f"a model of the {channel} channel ({', '.join(map(repr, fit))}): the channel "
                                     f"steps on {CHANNEL_INVARIANCE}-invariant clouds and {name!r} has invariance "
                                     f"{cls.invariance!r}")
@@ -975,7 +975,10 @@ def _vehicle(r: _Reader, source: str, text: str, runtime_mode: str | None = None
                           "zeros for an SE(2)-invariant model (the cloud's running cost must not depend on pose)")
 
     tt = r.table("target")
-    target = _target(tt, model)
+    if channel is not None and tt.data.get("kind", "none") != "none":
+        raise tt.error("kind", tt.data.get("kind"), f"'none' for the {channel} channel: it regulates the depth "
+                                                    "(an infinite-horizon cost with a weight on z), it has no target set")
+    target = _target(tt, model, "none" if channel is not None else None)
     tt.check_unknown()
     if target.kind != "none" and cost.time == 0.0 and not any(cost.control) and not cost.depends_on_state:
         raise ConfigError(source, "cost.time", cost.time,
@@ -1073,6 +1076,9 @@ def _vehicle(r: _Reader, source: str, text: str, runtime_mode: str | None = None
     if hz is None and target.kind == "none" and any(terminal):
         raise k.error("terminal", list(terminal), "zeros unless value.horizon_s sets a finite horizon")
     v.check_unknown()
+    if channel is not None and value.constraints is not None and value.constraints.obstacles:
+        raise v.error("obstacles", [list(o) for o in value.constraints.obstacles],
+                      f"no compiled obstacles in the {channel} channel (its state is not a plane)")
     if channel is not None and hasattr(model, "pitch_max_rad"):
         value = ValueConfig(**{**value.__dict__, "constraints": _pitch_box(value.constraints, model, nd)})
     _check_target_nodes(v, grid, target, value.constraints, dp_model)
@@ -1132,6 +1138,11 @@ def _vehicle(r: _Reader, source: str, text: str, runtime_mode: str | None = None
         depth = None
     else:
         depth = _depth(r.table("depth"), source, text) if "depth" in data else None
+        if depth is not None and not tuple(getattr(getattr(model, "symmetry", None), "velocity_axes", ()) or ()):
+            raise ConfigError(source, "depth", "[depth]", f"a vehicle with a surge-speed state for the depth channel "
+                                                          f"(the plant couples the planes through it); model "
+                                                          f"{model.name!r} has no velocity axes")
+        r.used.add("depth")                  # listed among the known tables of an unknown-key error
     r.check_unknown()
     cfg = VehicleConfig(source, text, model, levels, horizon, cost, target, value, cloud, runtime,
                         terminal, backward, depth)
@@ -1182,6 +1193,7 @@ CHANNELS = ("depth",)
 def _depth(d: _Reader, source: str, text: str) -> DepthChannelConfig:
     """[depth]: a full channel config under the prefix ``depth.`` plus [depth.limits]."""
     lim = d.table("limits")
+    lim.used.update({"depth_min_m", "depth_max_m"})     # a missing one is not "a misspelling" of the other
     lo = float(lim.number("depth_min_m", low=-MAX_WORLD_M, high=MAX_WORLD_M, unit="m"))
     hi = float(lim.number("depth_max_m", low=-MAX_WORLD_M, high=MAX_WORLD_M, unit="m"))
     if not hi > lo:
@@ -1199,6 +1211,10 @@ def _check_channel(r: _Reader, channel: str, model, cost, target, value, backwar
     if target.kind != "none":
         raise r.error("target.kind", target.kind, f"'none' for the {channel} channel: it regulates the depth "
                                                   "(an infinite-horizon cost with a weight on z), it has no target set")
+    if cost.time > 0.0:
+        raise r.error("cost.time", cost.time, f"0 for the {channel} channel: a regulator's cost must vanish at rest "
+                                              "on the target depth, else V grows by time x dt each sweep and the "
+                                              "value iteration never converges")
     if not cost.state or cost.state[0] <= 0.0:
         raise r.error("cost.state", list(cost.state), f"a weight > 0 on {model.state_names[0]} (the first entry): "
                                                       "without it nothing drives the depth error to zero")
@@ -1580,6 +1596,7 @@ def load_scenario_config(path, n_states: int = 3, text: str | None = None, *,
     current = _current(r) if "current" in data else None
     plant = _plant(r, n_controls, model) if "plant" in data else PlantConfig()
     sensor = _sensor(r) if "sensor" in data else None
+    r.used.update({"noise", "current", "plant", "sensor", "depth"})    # the tables an unknown-key error lists
     depth = None
     if "depth" in data:
         dr = r.table("depth")
@@ -1590,11 +1607,11 @@ def load_scenario_config(path, n_states: int = 3, text: str | None = None, *,
                          what="the measurement noise std of [z (m), theta (rad), w (m/s), q (rad/s)]")
         dr.check_unknown()
         depth = DepthMissionConfig(tuple(map(float, dstart)), band, tuple(map(float, sstd)))
-    elif any(w.depth_m is not None for w in waypoints):
+    r.check_unknown()            # first: a misspelt [depth] is named as such
+    if depth is None and any(w.depth_m is not None for w in waypoints):
         i = next(i for i, w in enumerate(waypoints) if w.depth_m is not None)
         raise ConfigError(source, f"mission.waypoints[{i}].depth_m", waypoints[i].depth_m,
                           "a [depth] table with start = [z, theta, w, q] as well (the vertical plane's start state)")
-    r.check_unknown()
     return ScenarioConfig(source, tuple(map(float, start)), tuple(map(float, target)), float(tol_p),
                           float(tol_h), float(limit), float(dt), tuple(obstacles), noise, name,
                           waypoints=waypoints, nominal_speed_mps=nominal, current=current, plant=plant,

@@ -139,12 +139,29 @@ def test_depth_section_parses_and_adds_the_pitch_box_to_the_dp(tmp_path):
     (("levels = [7]", "levels = [7, 2]"), "depth.controls.levels", ""),
     (("[depth.limits]", "[depth.limitz]"), "depth.limit", ""),
     (("points = [25, 13, 3, 9]", "points = [33, 10, 3, 7]"), "depth.value.points", "node at 0"),
+    (('name = "lauv_depth"', 'name = "single_integrator"'), "depth.model.name", "'lauv_depth'"),
+    (("[depth.cloud]", "[[depth.value.obstacles]]\ncenter = [5.0, 0.0]\nradius = 1.0\n[depth.cloud]"),
+     "depth.value.obstacles", "no compiled obstacles"),
+    (("time = 0.0", "time = 1.0"), "depth.cost.time", "never converges"),
+    (('kind = "none"', 'kind = "nne"'), "depth.target.kind", "'none' for the depth channel"),
+    (("depth_min_m = 1.0\n", ""), "depth.limits.depth_min_m", "required"),
 ])
 def test_bad_depth_sections_name_the_key(tmp_path, edit, key, why):
     from asmpc.config import ConfigError
     with pytest.raises(ConfigError) as e:
         _load(tmp_path, DEPTH.replace(*edit, 1))
     assert key in str(e.value) and why in str(e.value)
+
+
+def test_a_vehicle_without_a_surge_axis_gets_no_depth_channel_and_unknown_tables_are_named(tmp_path):
+    from asmpc.config import ConfigError, load_vehicle_config
+    p = tmp_path / "u.toml"
+    p.write_text((EXAMPLES / "unicycle.toml").read_text() + DEPTH)
+    with pytest.raises(ConfigError, match=r"depth.*surge-speed.*'unicycle' has no velocity axes"):
+        load_vehicle_config(p)
+    p.write_text(_config_text(DEPTH.replace("[depth.runtime]", "[deptth.runtime]")))
+    with pytest.raises(ConfigError, match=r"deptth.*did you mean 'depth'"):
+        load_vehicle_config(p)
 
 
 def test_scenario_depth_keys(tmp_path):
@@ -158,6 +175,8 @@ def test_scenario_depth_keys(tmp_path):
         load_scenario_config(tmp_path / "s.toml", 5, text=base)
     with pytest.raises(ConfigError, match=r"depth\.start"):
         load_scenario_config(tmp_path / "s.toml", 5, text=base + "[depth]\nstart = [5.0, 0.0]\n")
+    with pytest.raises(ConfigError, match=r"dpeth.*did you mean 'depth'"):       # before the depth_m check
+        load_scenario_config(tmp_path / "s.toml", 5, text=base + "[dpeth]\nstart = [5.0, 0.0, 0.0, 0.0]\n")
 
 
 # ---------------------------------------------------------------- the artifact
@@ -177,6 +196,25 @@ def test_the_channel_is_in_the_artifact_with_its_own_model(depth_tables):
     row = ch.value.V[(slice(None),) + mid]
     assert row[iz] == pytest.approx(0.0, abs=1e-9)
     assert np.all(np.diff(row[iz:]) > 0) and np.all(np.diff(row[:iz + 1]) < 0)
+
+
+@pytest.mark.parametrize("limits", [{"depth_min_m": 50.0, "depth_max_m": 1.0, "pitch_max_rad": 0.3},
+                                    {"depth_min_m": 1.0, "depth_max_m": 50.0, "pitch_max_rad": -1.0}, {}])
+def test_impossible_channel_limits_are_refused_even_resealed(depth_tables, tmp_path, limits):
+    import shutil
+
+    import h5py
+
+    from asmpc.online import ArtifactError, load_tables
+    from test_artifact_trust import _attacker_reseal, fixed
+    _, _, d = depth_tables
+    bad = tmp_path / "bad.h5"
+    shutil.copy(d / "t.h5", bad)
+    with h5py.File(bad, "r+") as f:
+        f["/channels/depth"].attrs["limits_json"] = fixed(json.dumps(limits))
+    _attacker_reseal(bad)
+    with pytest.raises(ArtifactError, match="limits_json.*depth_min_m < depth_max_m"):
+        load_tables(bad)
 
 
 def test_a_tampered_channel_is_refused(depth_tables, tmp_path):
@@ -243,9 +281,10 @@ def test_bad_input_gets_the_fallback_and_never_raises(depth_tables):
     for bad in (None, [1.0, 2.0], [math.nan, 0, 0, 0], "abcd", [1, 2, 3, math.inf], object()):
         d = c.step(bad, 10.0)
         assert d.status is Status.INVALID_STATE and d.is_fallback and d.controls.tolist() == [[0.0]]
-    for bad in (None, math.nan, "10", [10.0], True, math.inf):
+    for bad in (None, math.nan, "10", [10.0], True, math.inf, np.array([10.0]), np.array(math.nan)):
         d = c.step(ok, bad)
         assert d.status is Status.INVALID_TARGET and d.is_fallback
+    assert c.step(ok, np.array(12.0)).status.value in ("ok", "budget_exceeded")     # a 0-d array is a number
     assert math.isnan(c.value(ok, "x")) and math.isfinite(c.value(ok, 12.0))
     with pytest.raises(ValueError, match="no 'pitch' channel"):
         DepthController(t, channel="pitch")
@@ -352,6 +391,12 @@ def test_asmpc_run_refuses_depth_missions_it_cannot_fly(depth_tables, small_buil
     s.write_text(SCENARIO.replace("start = [6.0, 0.0, 0.0, 0.0]", "start = [0.2, 0.0, 0.0, 0.0]"))
     r = _cli("run", d / "v.toml", "--scenario", s, "--tables", d / "t.h5")
     assert r.returncode == 2 and "depth.start z = 0.2" in r.stderr
+    s.write_text(SCENARIO.replace("start = [6.0, 0.0, 0.0, 0.0]", "start = [6.0, 0.0, 1000000.0, 0.0]"))
+    r = _cli("run", d / "v.toml", "--scenario", s, "--tables", d / "t.h5")
+    assert r.returncode == 2 and "depth.start w = 1e+06" in r.stderr
+    s.write_text(SCENARIO.replace("sim_dt_s = 0.05", "sim_dt_s = 1.4"))
+    r = _cli("run", d / "v.toml", "--scenario", s, "--tables", d / "t.h5")
+    assert r.returncode == 2 and "mission.sim_dt_s = 1.4" in r.stderr
     # tables without a depth channel
     u = tmp_path / "u.toml"
     u.write_text(small_config_text)
@@ -380,3 +425,14 @@ def test_the_fallback_prediction_starts_from_the_middle_slice(depth_tables):
     assert t.fallback_point[4] == 0.0 and abs(t.fallback_point[1]) < 1e-12 and t.fallback_point[0] > 0
     from asmpc.offline.cloud import middle_slice
     assert t.attrs["/runtime"]["fallback_slice"] == middle_slice(t.cloud.slice_points)
+
+
+def test_a_campaign_run_that_breaks_a_depth_limit_fails():
+    from types import SimpleNamespace
+
+    from asmpc.campaign.runner import _depth_fields, _failed
+    res = SimpleNamespace(depth={"outside_depth_band_samples": 329, "pitch_limit_exceeded_samples": 0, "held": False})
+    f = _depth_fields(res)
+    assert f == {"depth_limit_samples": 329, "depth_held": False}
+    assert _failed({"reached": True, "collisions": 0, **f})
+    assert not _failed({"reached": True, "collisions": 0, **_depth_fields(SimpleNamespace(depth=None))})

@@ -153,7 +153,18 @@ def result_dict(index, kind, sc, res, dubins_s) -> dict:
         "ras_corrections": int(getattr(res, "corrections", 0)),
         **_gamma_fields(res),
         **_hybrid_fields(res),
+        **_depth_fields(res),
     }
+
+
+def _depth_fields(res) -> dict:
+    """The depth channel's outcome (``MissionResult.depth``; docs/depth.md): samples beyond its
+    limits (a run that breaks them fails, as asmpc-run exits 1) and whether each leg's depth held."""
+    d = getattr(res, "depth", None)
+    if not d:
+        return {"depth_limit_samples": 0, "depth_held": None}
+    return {"depth_limit_samples": int(d["outside_depth_band_samples"]) + int(d["pitch_limit_exceeded_samples"]),
+            "depth_held": bool(d["held"])}
 
 
 def _hybrid_fields(res) -> dict:
@@ -223,7 +234,7 @@ class Progress:
 
 
 def _failed(r) -> bool:
-    return not r["reached"] or r["collisions"] > 0
+    return not r["reached"] or r["collisions"] > 0 or r.get("depth_limit_samples", 0) > 0
 
 
 def run_campaign(config_path, tables_path, campaign_path, seed: int, runs: int, workers: int | None = None,
@@ -370,7 +381,8 @@ def summarize(records: list, budget_us: float | None = None, seed: int | None = 
         return {
             "runs": len(rs),
             "reached": sum(r["reached"] for r in rs),
-            "success_rate": (sum(r["reached"] and r["collisions"] == 0 for r in rs) / len(rs)) if rs else None,
+            "success_rate": (sum(not _failed(r) for r in rs) / len(rs)) if rs else None,
+            "runs_breaking_depth_limits": sum(r.get("depth_limit_samples", 0) > 0 for r in rs),
             "collisions": sum(r["collisions"] for r in rs),
             "runs_with_collision": sum(r["collisions"] > 0 for r in rs),
             "min_clearance_m": {"min": float(ca.min()) if len(ca) else None,

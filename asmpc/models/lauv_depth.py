@@ -58,6 +58,8 @@ class LauvDepth:
     pitch_max_rad: float = 20 * DEG   # |θ| limit: a state constraint of the depth channel
 
     name: ClassVar[str] = "lauv_depth"
+    #: the decoupled channel this model serves ([depth] of a vehicle config; asmpc.config)
+    channel: ClassVar[str] = "depth"
     state_names: ClassVar[tuple[str, ...]] = ("z", "theta", "w", "q")
     state_units: ClassVar[tuple[str, ...]] = ("m", "rad", "m/s", "rad/s")
     control_names: ClassVar[tuple[str, ...]] = ("stern",)

@@ -57,7 +57,9 @@ def path_integral(samples: np.ndarray, dt: float) -> np.ndarray:
 
 def parse_depth(v):
     """A target depth as ``((z,), None)`` or ``(None, reason)``: one real finite number (a Python
-    or numpy scalar; not a bool, a string or a sequence). Never raises."""
+    or numpy scalar, or a 0-d numpy array of one; not a bool, a string or a sequence). Never raises."""
+    if type(v) is np.ndarray and v.ndim == 0 and v.dtype.kind in "iuf":
+        v = v.item()                     # a 0-d numpy array of a real number
     if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
         return None, f"got {type(v).__name__}"
     try:

@@ -433,6 +433,11 @@ def _channel(path, a, name, entry, make_readers) -> ChannelTables:
     if not isinstance(limits, dict) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
                                                and math.isfinite(v) for v in limits.values()):
         raise ArtifactError(path, "attributes", f"{g}@limits_json {limits!r}: expected an object of finite numbers")
+    need = ("depth_min_m", "depth_max_m", "pitch_max_rad") if "pitch_max_rad" in model.parameters() else ()
+    miss = [k for k in need if k not in limits]
+    if miss or (need and not (limits["depth_min_m"] < limits["depth_max_m"] and limits["pitch_max_rad"] > 0)):
+        raise ArtifactError(path, "attributes", f"{g}@limits_json {limits!r}: expected depth_min_m < depth_max_m "
+                                                f"and pitch_max_rad > 0" + (f" (missing {', '.join(miss)})" if miss else ""))
     step = cloud.delta_s / (cloud.paths.shape[2] - 1)
     k = replan / step
     if not (step - 1e-12 <= replan <= cloud.delta_s + 1e-9) or abs(k - round(k)) > 1e-6:

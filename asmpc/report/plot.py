@@ -315,6 +315,11 @@ def plot_mission(path, result, tables, scenario, title: str = "") -> None:
         a.step(t, zt, where="post", color="tab:orange", lw=0.9, label="target")
         b = float(dep["hold_band_m"])
         a.fill_between(t, zt - b, zt + b, step="post", color="tab:orange", alpha=0.15, label=f"±{b:g} m")
+        lo_b, hi_b = dep.get("depth_band_m", [None, None])
+        zlo, zhi = float(np.nanmin(log["z"])), float(np.nanmax(log["z"]))
+        for v in (lo_b, hi_b):           # the absolute band, where it is within reach of the plot
+            if v is not None and zlo - 5.0 <= v <= zhi + 5.0:
+                a.axhline(v, color="tab:red", ls="--", lw=0.8)
         a.invert_yaxis()
         a.set_ylabel("z [m, down]", fontsize=8)
         a.grid(alpha=0.3)
@@ -324,6 +329,7 @@ def plot_mission(path, result, tables, scenario, title: str = "") -> None:
         a.plot(t, log["theta"], color="tab:blue", lw=1)
         for v in (-dep["pitch_max_rad"], dep["pitch_max_rad"]):
             a.axhline(v, color="tab:red", ls="--", lw=0.8)
+        a.set_ylim(-1.15 * dep["pitch_max_rad"], 1.15 * dep["pitch_max_rad"])
         a.set_ylabel("theta [rad]", fontsize=8)
         a.grid(alpha=0.3)
         row += 1

@@ -73,6 +73,10 @@ class DepthLoop:
             q.append((float(u[0]), t + end))
         self.queue = q or [(self.cmd, t + max(hold, 1e-3))]
 
+    def new_leg(self) -> None:
+        """A waypoint was reached: the running decision is cut, the next sample decides anew."""
+        self.queue = []
+
     def cos_pitch(self) -> float:
         """cos θ now (the horizontal plant's coupling factor)."""
         return math.cos(float(self.x[1]))
@@ -102,8 +106,11 @@ class DepthLoop:
 
     def summary(self, t_log) -> dict:
         """The depth figures of the run (JSON-ready): per target depth (a run of samples with one
-        target) the settling time (first sample within the hold band) and the largest |z - z_t|
-        after it; the largest |θ| and |δs| with their limits; samples outside the depth band."""
+        target) the first time within the hold band (``first_in_band_s``) and the largest |z - z_t|
+        after it (``max_error_after_settling_m``; ``held``: never out of the band again on any
+        leg), the settling time (``settle_s``: from the last sample outside the band on; None when
+        the leg ends outside it); the largest |θ| and |δs| with their limits; samples outside the
+        depth band."""
         t = np.asarray(t_log, float)
         z = np.asarray(self.rows["z"], float)
         zt = np.asarray(self.rows["depth_target"], float)
@@ -116,11 +123,14 @@ class DepthLoop:
             if i == n or zt[i] != zt[i0]:
                 err = np.abs(z[i0:i] - zt[i0])
                 inside = np.flatnonzero(err <= self.band)
-                settled = inside.size > 0
-                j = int(inside[0]) if settled else None
+                j = int(inside[0]) if inside.size else None
+                out = np.flatnonzero(err > self.band)
+                # settling time: from the last sample outside the band on (None: the leg ends outside it)
+                js = None if err[-1] > self.band else (0 if out.size == 0 else int(out[-1]) + 1)
                 legs.append({"target_m": float(zt[i0]), "from_m": float(z[i0]), "t_start_s": float(t[i0]),
                              "duration_s": float(t[i - 1] - t[i0]),
-                             "settle_s": None if j is None else float(t[i0 + j] - t[i0]),
+                             "first_in_band_s": None if j is None else float(t[i0 + j] - t[i0]),
+                             "settle_s": None if js is None else float(t[i0 + js] - t[i0]),
                              "max_error_after_settling_m": None if j is None else float(err[j:].max()),
                              # 10 s after settling: what the channel holds once the approach is over
                              "max_error_late_m": None if j is None or not np.any(t[i0:i] >= t[i0 + j] + 10.0)
@@ -128,7 +138,7 @@ class DepthLoop:
                              "final_error_m": float(err[-1])})
                 i0 = i
         lim = self.ctl.pitch_max_rad
-        held = [g for g in legs if g["settle_s"] is not None]
+        held = [g for g in legs if g["first_in_band_s"] is not None]
         worst = max((g["max_error_after_settling_m"] for g in held), default=None)
         return {
             "hold_band_m": self.band, "targets": legs,

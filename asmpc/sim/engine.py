@@ -317,6 +317,8 @@ class Agent:
                 if fn is not None:
                     fn()
             self.queue = []              # a new decision at this sample
+            if self.depth is not None:
+                self.depth.new_leg()     # the depth channel too (its target changed)
         return hit
 
     @property
