@@ -775,7 +775,7 @@ class Controller:
 
     # ------------------------------------------------------------------ the step
     def step(self, state: PoseLike, target: PoseLike, obstacles: ObstaclesLike = (), current=None,
-             contours=None) -> Decision:
+             contours=None, formation=None) -> Decision:
         """One AS-MPC decision for the full ``state`` (n values: x, y, ψ and the model's body
         velocities) towards ``target`` = (x, y, ψ) [m, rad].
 
@@ -789,12 +789,18 @@ class Controller:
         :mod:`asmpc.online.inputs`; anything else gets INVALID_STATE / INVALID_TARGET /
         INVALID_OBSTACLES / INVALID_CURRENT. Never raises (an Exception inside gives
         INTERNAL_ERROR; KeyboardInterrupt / SystemExit pass through).
+
+        ``formation``: None or an iterable of attractors (x, y, weight) [m, m, cost units / m²]
+        in the world frame (e.g. the slot next to each neighbour's predicted position, issue 13):
+        every cloud point's J gains Σ weight · |p_end − (x, y)|², p_end its end position after Δ
+        (drifted by the current). Parsed like obstacles (weight in the radius's place); bad ones
+        give INVALID_FORMATION.
         """
         t0 = time.perf_counter_ns()
         try:
             if self._ras or self.observer is not None:
                 current = self._ras_prepare(state, current)
-            d = self._step(t0, state, target, obstacles, current, contours)
+            d = self._step(t0, state, target, obstacles, current, contours, formation)
             if self._ras:
                 self._remember_plan(state, d, current)
             elif self.observer is not None:
@@ -816,7 +822,7 @@ class Controller:
                                 Status.INTERNAL_ERROR, (time.perf_counter_ns() - t0) / 1e3, 0,
                                 "internal error; the fallback could not be built either")
 
-    def _step(self, t0, state, target, obstacles, current, contours=None):
+    def _step(self, t0, state, target, obstacles, current, contours=None, formation=None):
         # the CPU clock is read only when something may be cut (obstacles, entries, a tight
         # budget): the obstacle-free step far from the target never needs it
         c0 = None if obstacles is None or (type(obstacles) in (list, tuple) and not obstacles) else work_ns()
@@ -848,6 +854,13 @@ class Controller:
             return self._fallback(Status.INVALID_OBSTACLES, t0, full,
                                   f"obstacles must be an iterable of (x, y, radius >= 0) triples of real "
                                   f"finite numbers: {why}")
+        attract = None
+        if formation is not None:
+            attract, why = parse_obstacles(formation)        # (k, 3): x, y, weight >= 0
+            if why is not None:
+                return self._fallback(Status.INVALID_FORMATION, t0, full,
+                                      f"formation must be an iterable of (x, y, weight >= 0) triples of real "
+                                      f"finite numbers: {why}")
         detour_src = None                          # None: the detours go around the masked circles
         if contours is not None:
             polys, why = parse_contours(contours)
@@ -917,7 +930,7 @@ class Controller:
         if self._entry_on and tx * tx + ty * ty <= r_entry2:     # the target within reach
             inside_target = math.hypot(ex, ey) <= self._entry.tol_p and abs(eth) <= self._entry.tol_h
             near_target = not inside_target
-        if obs is None and not near_target:
+        if obs is None and not near_target and attract is None:
             fast = self._fast(t0, full, budget_ns, inside_target, (cx, cy) if drifting else None, notes)
             if fast is not None:   # no obstacle, no entry: the common step
                 return fast
@@ -962,6 +975,9 @@ class Controller:
                 penalty = self._detours(s, online_d, margin, tx - dbx, ty - dby, deadline, cut)
             else:
                 penalty = self._detours(s, online, margin, tx, ty, deadline, cut)
+        if attract is not None:
+            fp = self._formation_cost(s, attract, (cx, cy) if drifting else None)
+            penalty = fp if penalty is None else penalty + fp
         # finishing inside the horizon: paths that enter the target set part-way
         entries = None
         if near_target:
@@ -1064,6 +1080,23 @@ class Controller:
         det.penalty.fill(0.0)
         det.add_many(np.column_stack([bx[idx], by[idx]]), R[idx], tx, ty)
         return det.penalty
+
+    def _formation_cost(self, s, attract, drift=None):
+        """Σ_k w_k |p_end − a_k|² (N,) over the cloud's end positions in the world (the nearest
+        slice's, controller order), drifted by ``drift`` · Δ [cost units]."""
+        pts = self._slice.paths[:, -1]                       # (N, 3) body-frame end poses
+        c, sn = math.cos(s[2]), math.sin(s[2])
+        ox, oy = s[0], s[1]
+        if drift is not None:
+            ox, oy = ox + drift[0] * self._delta_s, oy + drift[1] * self._delta_s
+        wx = ox + c * pts[:, 0] - sn * pts[:, 1]
+        wy = oy + sn * pts[:, 0] + c * pts[:, 1]
+        out = np.zeros(len(wx))
+        for ax, ay, w in attract.tolist():
+            if w > 0.0:
+                dx, dy = wx - ax, wy - ay
+                out += w * (dx * dx + dy * dy)
+        return out
 
     def _evaluate(self, deadline, blocked, penalty, cut):
         """cost + V (+ detour) at the cloud points, masked; one pass if the time left allows it,

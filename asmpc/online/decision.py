@@ -18,6 +18,7 @@ class Status(str, enum.Enum):
     INVALID_TARGET = "invalid_target"      # target is not 3 real finite numbers
     INVALID_OBSTACLES = "invalid_obstacles"  # obstacles not an iterable of finite (x, y, r >= 0) triples
     INVALID_CURRENT = "invalid_current"    # current estimate not 2 finite numbers within Controller.MAX_CURRENT_MPS
+    INVALID_FORMATION = "invalid_formation"  # formation attractors not an iterable of finite (x, y, weight >= 0)
     INSIDE_OBSTACLE = "inside_obstacle"    # the vehicle is inside an on-line obstacle: the escape path is flown
     OUT_OF_TABLE = "out_of_table"          # state relative to target is outside the value grid
     ALL_BLOCKED = "all_blocked"            # every cloud path enters an obstacle: the clearest is flown
