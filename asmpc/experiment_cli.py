@@ -1,5 +1,8 @@
 """``asmpc-experiment``: the conventional-MPC formation experiments of thesis Ch. 4 (Tables 4.2, 4.3).
 
+``asmpc-experiment formation-compare [--json]`` flies the conventional MPC and AS-MPC on the same
+2-vehicle formation (:mod:`asmpc.formation.compare`).
+
 ``asmpc-experiment table-4.2 [--json]`` runs every cell (3 situations × 7 noise levels, ``--runs``
 seeded runs each) of the two-AUV side-by-side formation and prints the averages of TM, FM, CM and
 C beside the thesis's numbers (or, with ``--json``, ``{"cells": [...], "trends": {...}, ...}``).
@@ -98,6 +101,115 @@ def table_42(**kw):
 def table_43(**kw):
     """Table 4.3: 0.1 s delay with and without the predictor, at the 7 noise levels."""
     _run("table-4.3", **kw)
+
+
+def _fc_text(r: dict) -> str:
+    c, a, cmp_ = r["conventional"], r["asmpc"], r["comparison"]
+    sc = r["scenario"]
+    lines = [f"formation-compare: {len(sc['vehicles'])} vehicles, reference {sc['speed_mps']:g} m/s, amplitude "
+             f"{sc['amplitude_m']:g} m, period {sc['period_s']:g} s, {sc['duration_s']:g} s; situation "
+             f"{r['situation'] or 'custom'}, noise ({r['noise_mean']:g}, {r['noise_var']:g}); {r['runs']} runs, seed {r['seed']}",
+             "", f"{'':28}{'conventional MPC':>18}{'AS-MPC':>14}"]
+    for key, fmt in (("TM", ".3f"), ("FM", ".3f"), ("CM", ".3f"), ("step_us_p50", ".1f"), ("step_us_p99", ".1f"),
+                     ("steps_per_mission_s", ".2f"), ("compute_us_per_mission_s_p50", ".0f")):
+        lines.append(f"{key:28}{format(c[key], fmt):>18}{format(a[key], fmt):>14}")
+    d = cmp_["FM_ratio_distribution"]
+    lines += ["", f"FM (AS-MPC / conventional): {cmp_['FM_ratio_of_means']:.2f} of the means; per run median "
+                  f"{d['median']:.2f}, min {d['min']:.2f}, max {d['max']:.2f}; {cmp_['runs_FM_within_2x']} of "
+                  f"{r['runs']} runs within 2x",
+              f"per-step compute (p50): {cmp_['step_p50_speedup']:.2f}x lower with AS-MPC; per second of mission: "
+              f"{cmp_['mission_s_compute_speedup']:.2f}x lower",
+              f"AS-MPC: {a['steps_note']}; conventional: {c['steps_note']}",
+              f"CM units: conventional {c['CM_units']}; AS-MPC {a['CM_units']} (CM_velocity {a['CM_velocity']:.3f})",
+              f"AS-MPC vehicles: min separation {a['min_separation_m']:.2f} m, {a['vehicle_collisions']} collisions "
+              f"(< 0.3 m), {a['fallbacks']} fallback decisions",
+              "must show (FM within 2x at >= 10x lower per-step p50): "
+              + ("holds" if cmp_["must_show"]["holds"] else
+                 "does not hold (" + ", ".join(k for k in ("FM_within_2x", "step_p50_10x_lower")
+                                               if not cmp_["must_show"][k]) + " fails)")]
+    return "\n".join(lines)
+
+
+def _positive(ctx, param, value):
+    if value is not None and not value > 0:
+        raise click.BadParameter("must be > 0")
+    return value
+
+
+@cli.command("formation-compare")
+@click.option("--json", "as_json", is_flag=True, help='Print JSON ({"conventional": {...}, "asmpc": {...}, ...}).')
+@click.option("--runs", type=click.IntRange(1, 10000), default=10, show_default=True,
+              help="Seeded runs of each controller (run r: noise from (seed, r), channel from (seed, r, 1)).")
+@click.option("--seed", type=click.IntRange(0, 2 ** 63 - 1), default=0, show_default=True, help="Base seed.")
+@click.option("--tables", "tables_path", type=click.Path(dir_okay=False), default="build/unicycle.h5",
+              show_default=True, help="AS-MPC tables of a unicycle (asmpc-build examples/unicycle.toml).")
+@click.option("--scenario", "scenario_path", type=click.Path(dir_okay=False), default=None,
+              help="A .toml/.json formation scenario, flown as given by both controllers (its slots must suit a "
+                   "unicycle's speeds); default: the Table 4.2 scenario slowed to 0.5 m/s, period and duration 18 s.")
+@click.option("--situation", type=click.Choice(["comms_off", "comms_on", "delay_predictor", "delay_no_predictor"]),
+              default="comms_on", show_default=True, help="The comms situation of Tables 4.2/4.3, for both.")
+@click.option("--noise-mean", type=float, default=0.0, show_default=True,
+              help="Mean of the velocity disturbance per sample [m/s] (Table 4.2's first number).")
+@click.option("--noise-var", type=click.FloatRange(0.0, 10.0), default=0.02, show_default=True,
+              help="Variance of the velocity disturbance per sample [(m/s)^2]; (0, 0): no noise at all.")
+@click.option("--loss", type=click.FloatRange(0.0, 1.0), default=0.0, show_default=True,
+              help="Extra packet-loss probability of the channel (0..1).")
+@click.option("--extra-delay-s", type=click.FloatRange(0.0, 60.0), default=0.0, show_default=True,
+              help="Extra one-way delay added to every packet [s] (beyond the window: late, discarded).")
+@click.option("--replan-s", type=float, default=0.5, show_default=True, callback=_positive,
+              help="AS-MPC decides every this many seconds (rounded up to the clock T; at most the tables' Δ).")
+@click.option("--track-weight", type=click.FloatRange(0.0, 1e6), default=5.0, show_default=True,
+              help="AS-MPC attractor weight of the own slot at t+Δ [cost units (s) / m^2].")
+@click.option("--formation-weight", type=click.FloatRange(0.0, 1e6), default=20.0, show_default=True,
+              help="AS-MPC attractor weight of each neighbour-relative slot at t+Δ [cost units (s) / m^2].")
+@click.option("--prediction", type=click.Choice(["intent", "model"]), default="intent", show_default=True,
+              help="How a neighbour is predicted to t+Δ: towards its communicated plan end, or by the unicycle "
+                   "model with its control held.")
+@click.option("--formulation", type=click.Choice(["condensed", "sparse"]), default="condensed", show_default=True,
+              help="The conventional MPC's QP formulation.")
+def formation_compare_cmd(as_json, runs, seed, tables_path, scenario_path, situation, noise_mean, noise_var, loss,
+                          extra_delay_s, replan_s, track_weight, formation_weight, prediction, formulation):
+    """Conventional MPC (OSQP every T) vs AS-MPC (Controller.step every replan period) on the same
+    2-vehicle formation, comms situation and noise draws: TM, FM, CM and step times of each."""
+    import dataclasses
+    import math
+    from pathlib import Path
+
+    from asmpc.baselines.experiment import situation_comms
+    from asmpc.formation import AsmpcFormationConfig, compare_scenario, formation_compare
+    if not math.isfinite(noise_mean) or abs(noise_mean) > 10:
+        _fail("--noise-mean", f"must be a finite number in [-10, 10] m/s, got {noise_mean!r}")
+    sc = compare_scenario()
+    if scenario_path is not None:
+        try:
+            sc = load_scenario(scenario_path)
+        except ScenarioError as exc:
+            _fail("--scenario", str(exc))
+    if not Path(tables_path).is_file():
+        _fail("--tables", f"no such file: {tables_path} (build it: asmpc-build examples/unicycle.toml -o {tables_path})")
+    from asmpc.online import load_tables
+    try:
+        tables = load_tables(tables_path)
+    except Exception as exc:                     # an artifact that does not load: bad input, not a crash
+        _fail("--tables", f"cannot load {tables_path}: {exc}")
+    if tables.model_name != "unicycle":
+        _fail("--tables", f"AS-MPC formations fly unicycles only for now; {tables_path} holds {tables.model_name!r}")
+    if replan_s > tables.delta_s + 1e-9:
+        _fail("--replan-s", f"{replan_s:g} s is longer than the tables' horizon Δ = {tables.delta_s:g} s")
+    cfg = AsmpcFormationConfig(replan_s=replan_s, track_weight=track_weight, formation_weight=formation_weight,
+                               prediction=prediction)
+    cc = dataclasses.replace(situation_comms(situation), loss_prob=loss, extra_delay_s=extra_delay_s)
+    try:
+        from asmpc.formation import check_reference_feasible
+        check_reference_feasible(sc, tables)
+    except ScenarioError as exc:
+        _fail("--scenario", str(exc))
+    r = formation_compare(sc, tables, cc, noise_mean, noise_var, seed, runs, cfg, formulation)
+    r["situation"] = situation
+    if as_json:
+        click.echo(json.dumps(r, indent=1))
+    else:
+        click.echo(_fc_text(r))
 
 
 def main(args=None, prog_name: str = "asmpc-experiment"):

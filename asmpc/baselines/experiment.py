@@ -17,6 +17,7 @@ nominal spacing; the received sample run forward by the model, or used as is).
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -103,8 +104,10 @@ def _channel(sc: FormationScenario, cc: CommsConfig, rng) -> AcousticChannel:
 
 
 def run_formation(sc: FormationScenario, comms: CommsConfig, noise_mean: float, noise_var: float,
-                  seed: int, run: int = 0, formulation: str = "condensed", record: bool = False) -> dict:
-    """One closed-loop run; returns {TM, FM, CM, C, channel stats, qp failures[, trajectories]}.
+                  seed: int, run: int = 0, formulation: str = "condensed", record: bool = False,
+                  timings: bool = False) -> dict:
+    """One closed-loop run; returns {TM, FM, CM, C, channel stats, qp failures[, trajectories]}
+    (``timings``: and "step_us", the wall time of every vehicle's ``FormationMpc.solve`` call [µs]).
     The noise of run ``run`` is drawn from Generator([seed, run]) whatever the situation (common
     random numbers across situations); the channel draws from Generator([seed, run, 1])."""
     nv, T, N, K = len(sc.vehicles), sc.T_s, sc.horizon, sc.steps
@@ -137,6 +140,7 @@ def run_formation(sc: FormationScenario, comms: CommsConfig, noise_mean: float, 
     u_prev = np.zeros((nv, 2))
     pos_log, u_log, fails, collisions = np.zeros((K, nv, 2)), np.zeros((K, nv, 2)), 0, 0
     t_ref = T * np.arange(1, N + 1)
+    step_us = []
     for k in range(K):
         t = k * T
         est = np.zeros((nv, 4))
@@ -173,7 +177,9 @@ def run_formation(sc: FormationScenario, comms: CommsConfig, noise_mean: float, 
                         mask = steps_beside(yref[:, 0], head, ob)
                         break
                 mpcs[i].set_halfplane(hp if mask is not None and mask.any() else None, mask)
+            c0 = time.perf_counter_ns()
             U, status = mpcs[i].solve(np.concatenate(local), yref, dref)
+            step_us.append((time.perf_counter_ns() - c0) / 1e3)
             if U is None:
                 fails += 1
                 age = k - prev_k[i]
@@ -201,6 +207,8 @@ def run_formation(sc: FormationScenario, comms: CommsConfig, noise_mean: float, 
            "channel": chan.stats.as_dict() if chan is not None else None}
     if record:
         out.update(positions=pos_log, controls=u_log, references=ref, offsets=offs)
+    if timings:
+        out["step_us"] = step_us
     return out
 
 

@@ -1,0 +1,18 @@
+"""AS-MPC formations (issue 13 items 5–6): N vehicles on one clock, each with its own
+:class:`asmpc.online.Controller` on shared tables, over the acoustic channel of :mod:`asmpc.comms`,
+measured with the metrics of :mod:`asmpc.baselines.metrics` beside the conventional MPC.
+
+- :mod:`.neighbour`: what a vehicle sends and how a neighbour's position at t + Δ is predicted;
+- :mod:`.drift`: the disturbance of the Ch. 4 experiments applied to a kinematic plant, and the
+  Kalman filter that estimates position and drift;
+- :mod:`.asmpc_formation`: the closed loop (:func:`run_asmpc_formation`);
+- :mod:`.compare`: conventional MPC vs AS-MPC on one scenario (``asmpc-experiment formation-compare``).
+
+docs/formations.md, "AS-MPC formations", has the choices and the measured comparison.
+"""
+
+from asmpc.formation.asmpc_formation import AsmpcFormationConfig, run_asmpc_formation, check_reference_feasible
+from asmpc.formation.compare import compare_scenario, formation_compare
+
+__all__ = ["AsmpcFormationConfig", "run_asmpc_formation", "check_reference_feasible", "compare_scenario",
+           "formation_compare"]
