@@ -183,6 +183,9 @@ def parser() -> argparse.ArgumentParser:
                    "offset)")
     p.add_argument("--out", metavar="FILE", help="with --dry-run: write the outgoing frames to FILE (an LSF log; "
                    "not the --dry-run log itself)")
+    p.add_argument("--realtime", type=int, default=0, metavar="PRIO",
+                   help="run under SCHED_FIFO at this priority (1-99; Linux, root or CAP_SYS_NICE): the loop then "
+                        "preempts ordinary load, which the 2 ms step deadline needs on a busy CPU (docs/onboard.md)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     return p
 
@@ -444,6 +447,12 @@ def _print_summary(summary, as_json):
 def main(argv=None) -> int:
     args = parser().parse_args(argv)          # argparse: exit 2 naming the option on a bad value
     try:
+        if args.realtime:
+            from asmpc.onboard import set_realtime
+            try:
+                set_realtime(args.realtime)
+            except (OSError, ValueError) as exc:
+                raise BadInput(f"--realtime {args.realtime}: {getattr(exc, 'strerror', None) or exc}") from None
         _, loop, ad = _setup(args)
         summary = dry_run(args, loop, ad) if args.dry_run else serve(args, loop, ad)
     except BadInput as exc:

@@ -93,6 +93,13 @@ def run(args) -> dict:
     for p in stress:
         p.start()
     time.sleep(0.5 if args.stress else 0.0)
+    if args.realtime:                # the loop only (the stress processes stay ordinary)
+        from asmpc.onboard import set_realtime
+        try:
+            set_realtime(args.realtime)
+        except (OSError, ValueError) as e:   # not root / no CAP_SYS_NICE: measured at ordinary priority
+            print(f"bench_onboard: --realtime {args.realtime} refused ({e}); ordinary priority", file=sys.stderr)
+            args.realtime = 0
     start = time.monotonic()
     try:
         for k in range(ticks):
@@ -124,6 +131,7 @@ def run(args) -> dict:
     after = [r for t, r in rss if t >= 60.0] or [r for _, r in rss]
     return {"tables": args.tables, "rate_hz": args.rate, "sim_s": ticks * dt, "wall_s": round(wall, 1),
             "stress_processes": args.stress, "cpus": os.cpu_count(), "realtime": not args.fast,
+            "sched_fifo_priority": args.realtime or None,
             "waypoints_reached": reached, "budget_us": args.budget_us, "timing": tm,
             "rss_mb": rss, "rss_spread_after_60s_mb": round(max(after) - min(after), 2),
             "loadavg": os.getloadavg()}
@@ -139,6 +147,9 @@ def main():
     ap.add_argument("--stress", type=int, default=os.cpu_count() or 1, help="busy-loop processes (default: cores)")
     ap.add_argument("--budget-us", type=float, default=2000.0)
     ap.add_argument("--fast", action="store_true", help="do not sleep between ticks")
+    ap.add_argument("--realtime", type=int, default=0, metavar="PRIO",
+                    help="run the loop under SCHED_FIFO at this priority (1-99; Linux, root or CAP_SYS_NICE), "
+                         "after the stress processes start (default 0: ordinary scheduling)")
     ap.add_argument("--json", metavar="FILE", help="also write the results as JSON")
     args = ap.parse_args()
     res = run(args)

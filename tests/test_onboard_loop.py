@@ -236,3 +236,10 @@ def test_carrot_flies_to_a_waypoint_300_m_away(tables):
     assert best < 0.5, best
     assert statuses <= {"ok", "budget_exceeded", "margin_relaxed"}, statuses
     assert lp.carrot_steps > 50
+
+
+def test_set_realtime_refuses_bad_priorities():
+    from asmpc.onboard import set_realtime
+    for bad in (0, 100, -3, 1.5, "10"):
+        with pytest.raises(ValueError, match="priority"):
+            set_realtime(bad)

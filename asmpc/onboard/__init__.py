@@ -17,9 +17,9 @@
 here (tests/test_onboard_imports.py guards it).
 """
 
-from asmpc.onboard.loop import Command, FixedRateLoop, StateMailbox, STALE, DEADLINE, EXPIRED
+from asmpc.onboard.loop import Command, FixedRateLoop, StateMailbox, STALE, DEADLINE, EXPIRED, set_realtime
 from asmpc.onboard.dune import DuneAdapter, heading_to_psi, psi_to_heading
 from asmpc.onboard import imc
 
 __all__ = ["Command", "FixedRateLoop", "StateMailbox", "STALE", "DEADLINE", "EXPIRED", "DuneAdapter",
-           "heading_to_psi", "psi_to_heading", "imc"]
+           "heading_to_psi", "psi_to_heading", "imc", "set_realtime"]

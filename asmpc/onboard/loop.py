@@ -457,3 +457,16 @@ class FixedRateLoop:
             out["budget_us"] = float(budget_us)
             out["over_budget"] = int(np.sum(rows[:, 3] > budget_us))
         return out
+
+
+def set_realtime(priority: int) -> None:
+    """Run the calling process under SCHED_FIFO at ``priority`` (1-99; Linux, root or
+    CAP_SYS_NICE): the control loop then preempts ordinary load instead of waiting out its
+    time slices (measured in docs/onboard.md: the 2 ms deadline holds at p99.9 under a busy CPU
+    only so). Raises OSError (or ValueError for a bad priority / a platform without it)."""
+    import os
+    if not hasattr(os, "sched_setscheduler"):
+        raise ValueError("real-time scheduling (SCHED_FIFO) is not available on this platform")
+    if not isinstance(priority, int) or not 1 <= priority <= 99:
+        raise ValueError(f"priority {priority!r}: expected an integer in 1..99")
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
