@@ -2,13 +2,33 @@
 
 from __future__ import annotations
 
+import atexit
+import os
 import re
+import shutil
+import tempfile
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
+
+# JAX's persistent compilation cache, fresh for each test session (an empty temporary folder,
+# removed at exit; a JAX_COMPILATION_CACHE_DIR of the caller's own is left alone). The tests
+# build, solve and run the same few stencils again and again, in this process and in the CLI
+# subprocesses (which inherit the environment): XLA compilation was most of the suite's time.
+# Only compilation is shared: every computation still runs, and a changed computation is a
+# different cache key. Set here, at import, before anything imports jax.
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    _JAX_CACHE, _JAX_CACHE_OWNER = tempfile.mkdtemp(prefix="asmpc-tests-jax-cache-"), os.getpid()
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = _JAX_CACHE
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")     # small compiles add up too
+
+    @atexit.register
+    def _remove_jax_cache():
+        if os.getpid() == _JAX_CACHE_OWNER:          # not in a forked child that exits through atexit
+            shutil.rmtree(_JAX_CACHE, ignore_errors=True)
 
 
 def edit_toml(text: str, **keys) -> str:

@@ -32,11 +32,20 @@ def reference():
     return states, unicycle_lq_reference(states)
 
 
-def test_unicycle_lq_dp_converges_to_the_pontryagin_value(reference):
-    """20 states; the error must fall under refinement (first order: ratio <= 0.6) and the DP
+@pytest.fixture(scope="module")
+def reference10():
+    """The first 10 of reference()'s 20 states (the Pontryagin solves are ~1 s each): they
+    hold the largest error of all 20 at both levels (states 3 and 9), so the refinement ratio
+    asserted below is the one of the 20; the 20 are checked by test_unicycle_lq_third_level."""
+    states = unicycle_lq_states(20)[:10]
+    return states, unicycle_lq_reference(states)
+
+
+def test_unicycle_lq_dp_converges_to_the_pontryagin_value(reference10):
+    """10 states; the error must fall under refinement (first order: ratio <= 0.6) and the DP
     may undercut the reference only by interpolation error (<= 0.05). The third, finer
     level is in docs/accuracy.md (make accuracy)."""
-    states, ref = reference
+    states, ref = reference10
     errs = []
     for level in UNICYCLE_LQ_LEVELS[:2]:
         v, _ = unicycle_lq_dp(level, states)
@@ -48,5 +57,8 @@ def test_unicycle_lq_dp_converges_to_the_pontryagin_value(reference):
 @pytest.mark.slow
 def test_unicycle_lq_third_level(reference):
     states, ref = reference
-    errs = [np.abs(unicycle_lq_dp(level, states)[0] - ref).max() for level in UNICYCLE_LQ_LEVELS]
+    vs = [unicycle_lq_dp(level, states)[0] for level in UNICYCLE_LQ_LEVELS]
+    # the default test's undercut bound at its two levels, on all 20 states
+    assert all(np.all(v >= ref - 0.05) for v in vs[:2])
+    errs = [np.abs(v - ref).max() for v in vs]
     assert errs[2] <= 0.6 * errs[1] <= 0.36 * errs[0], errs

@@ -144,12 +144,21 @@ def _reintegrate(model, cost, x0, seq, segment_s, substeps):
     return np.array(states), c
 
 
-@pytest.fixture
-def lagged_build(lagged, tmp_path):
+@pytest.fixture(scope="module")
+def _lagged_build_once(tmp_path_factory):
+    """LAGGED built once for the module's three tests that only read it (each asks for
+    lagged_build, which keeps the model registered while it runs)."""
     from asmpc.offline import build_tables
-    cfg = load_vehicle_config("lagged.toml", text=LAGGED)
-    out = tmp_path / "lagged.h5"
-    return cfg, build_tables(cfg, out), out
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setitem(models.MODELS, LaggedUnicycle.name, LaggedUnicycle)
+        cfg = load_vehicle_config("lagged.toml", text=LAGGED)
+        out = tmp_path_factory.mktemp("lagged") / "lagged.h5"
+        return cfg, build_tables(cfg, out), out
+
+
+@pytest.fixture
+def lagged_build(lagged, _lagged_build_once):
+    return _lagged_build_once
 
 
 def test_sliced_cloud_point_i_is_the_same_sequence_from_every_slice(lagged_build):

@@ -36,17 +36,27 @@ def lauv(tmp_path_factory):
     return cfg, tables, Controller(tables, budget_us=1e7)
 
 
-def _fly(model, x0, decision, current=None, h=0.01):
-    """The plant's state after ``decision`` from ``x0`` (RK4 at h, numpy), with a constant current."""
+def _fly_many(model, x0s, decisions, currents=None, h=0.01):
+    """The plant's states after ``decisions[i]`` from ``x0s[i]`` (RK4 at h, numpy), each with a
+    constant current ``currents[i]``: the same integration for each pair as one at a time, done
+    for all pairs of the same segment and hold lengths at once (rows of one array; the
+    per-pair Python loop of RK4 steps was most of these tests' time)."""
     from asmpc.numerics.integrate import rk4_step
-    x = np.array(x0, float)
-    d = None if current is None else np.asarray(current, float)
-    for j, u in enumerate(decision.controls):
-        seg = min(decision.segment_s, decision.hold_s - j * decision.segment_s)
-        n = max(1, int(round(seg / h)))
-        for _ in range(n):
-            x = rk4_step(lambda z, uu, xp: model.f(z, uu, d, xp), x, np.asarray(u, float), seg / n, np)
-    return x
+    out = np.empty((len(decisions), len(x0s[0])))
+    groups = {}
+    for i, dec in enumerate(decisions):
+        groups.setdefault((dec.segment_s, dec.hold_s, len(dec.controls)), []).append(i)
+    for (segment_s, hold_s, n_seg), idx in groups.items():
+        x = np.array([x0s[i] for i in idx], float)
+        d = None if currents is None else np.array([currents[i] for i in idx], float)
+        U = np.array([decisions[i].controls for i in idx], float)           # (pairs, segments, m)
+        for j in range(n_seg):
+            seg = min(segment_s, hold_s - j * segment_s)
+            n = max(1, int(round(seg / h)))
+            for _ in range(n):
+                x = rk4_step(lambda z, uu, xp: model.f(z, uu, d, xp), x, U[:, j], seg / n, np)
+        out[idx] = x
+    return out
 
 
 def _errors(pred, truth):
@@ -68,12 +78,12 @@ def _states(n, seed, tables):
 
 def test_interpolated_slices_match_the_dynamics_from_the_actual_velocities(lauv):
     cfg, tables, ctl = lauv
-    errs = []
-    for s in _states(60, 1, tables):
-        d = ctl.step(s, (0.0, 0.0, 0.0))
+    states = _states(60, 1, tables)
+    decisions = [ctl.step(s, (0.0, 0.0, 0.0)) for s in states]
+    for d in decisions:
         assert d.status.value == "ok", d.message
-        errs.append(_errors(d.predicted_state, _fly(cfg.model, s, d)))
-    e = np.asarray(errs)
+    truths = _fly_many(cfg.model, states, decisions)
+    e = np.asarray([_errors(d.predicted_state, t) for d, t in zip(decisions, truths)])
     assert e[:, 0].max() <= POS_M and e[:, 1].max() <= HEAD_RAD, e.max(axis=0)
     assert e[:, 2].max() <= U_MPS and e[:, 3].max() <= R_RADPS, e.max(axis=0)
 
@@ -85,27 +95,31 @@ def test_interpolation_beats_the_nearest_slice(lauv):
     cfg, tables, ctl = lauv
     near = Controller(tables, budget_us=1e7)
     near._blend = False            # the evaluator's nearest-slice mode (selection = "nearest")
+    states = _states(40, 2, tables)
     e_near, e_int = [], []
-    for s in _states(40, 2, tables):
-        for c, out in ((near, e_near), (ctl, e_int)):
-            d = c.step(s, (0.0, 0.0, 0.0))
-            out.append(_errors(d.predicted_state, _fly(cfg.model, s, d))[0])
+    for c, out in ((near, e_near), (ctl, e_int)):
+        decisions = [c.step(s, (0.0, 0.0, 0.0)) for s in states]
+        truths = _fly_many(cfg.model, states, decisions)
+        out.extend(_errors(d.predicted_state, t)[0] for d, t in zip(decisions, truths))
     assert np.median(e_int) < 0.5 * np.median(e_near), (np.median(e_int), np.median(e_near))
 
 
 def test_the_current_shift_matches_the_plants_drift(lauv):
     cfg, tables, ctl = lauv
     rng = np.random.default_rng(3)
-    for s in _states(30, 4, tables):
+    states, currents, decisions = _states(30, 4, tables), [], []
+    for s in states:
         a = float(rng.uniform(-math.pi, math.pi))
         c = (0.3 * math.cos(a), 0.3 * math.sin(a))
-        d = ctl.step(s, (0.0, 0.0, 0.0), current=c)
+        currents.append(c)
+        decisions.append(ctl.step(s, (0.0, 0.0, 0.0), current=c))
+    flown_cur = _fly_many(cfg.model, states, decisions, currents)
+    flown_still = _fly_many(cfg.model, states, decisions)
+    for c, d, truth_cur, truth_still in zip(currents, decisions, flown_cur, flown_still):
         assert d.status.value == "ok", d.message
-        dpos, dh, du, dr = _errors(d.predicted_state, _fly(cfg.model, s, d, current=c))
+        dpos, dh, du, dr = _errors(d.predicted_state, truth_cur)
         assert dpos <= POS_M and dh <= HEAD_RAD and du <= U_MPS and dr <= R_RADPS
         # the same decision without a current: positions differ by c t exactly
-        truth_still = _fly(cfg.model, s, d)
-        truth_cur = _fly(cfg.model, s, d, current=c)
         assert truth_cur[0] - truth_still[0] == pytest.approx(c[0] * d.hold_s, abs=1e-9)
         assert truth_cur[1] - truth_still[1] == pytest.approx(c[1] * d.hold_s, abs=1e-9)
         assert np.allclose(truth_cur[2:], truth_still[2:], atol=1e-12)
@@ -157,11 +171,11 @@ def lauv_full(tmp_path_factory):
 def test_full_value_table_over_pose_and_velocities(lauv_full):
     cfg, tables, ctl = lauv_full
     assert tables.value.state_axes == (0, 1, 2, 3, 4)
-    for s in _states(20, 5, tables):
-        s = (0.6 * s[0], 0.6 * s[1]) + s[2:]
-        d = ctl.step(s, (0.0, 0.0, 0.0))
+    states = [(0.6 * s[0], 0.6 * s[1]) + s[2:] for s in _states(20, 5, tables)]
+    decisions = [ctl.step(s, (0.0, 0.0, 0.0)) for s in states]
+    for s, d, truth in zip(states, decisions, _fly_many(cfg.model, states, decisions)):
         assert d.status.value == "ok", d.message
-        dpos, dh, du, dr = _errors(d.predicted_state, _fly(cfg.model, s, d))
+        dpos, dh, du, dr = _errors(d.predicted_state, truth)
         assert dpos <= POS_M and dh <= HEAD_RAD and du <= U_MPS and dr <= R_RADPS
         # V at the state takes its velocities: a vehicle already turning the wrong way is farther
         assert math.isfinite(ctl.value(s, (0.0, 0.0, 0.0)))

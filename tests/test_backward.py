@@ -1,7 +1,5 @@
 """Backward attainable sets (time-to-reach tables) against brute force."""
 
-import itertools
-
 import numpy as np
 import pytest
 
@@ -29,13 +27,18 @@ def bw(default_config_text, tmp_path_factory):
 
 def _brute_force_time(cfg, z, steps=6):
     """Minimum first-entry time over every Ω_ε sequence switching each DP step (exact in
-    discrete time: entry checked at every RK4 substep, no grid)."""
+    discrete time: entry checked at every RK4 substep, no grid).
+
+    Walked as the tree of sequence prefixes: step k integrates each of the |U|^(k+1) distinct
+    prefixes once (sequences sharing a prefix share its states and its entry time), not every
+    one of the |U|^steps sequences from the start; the leaves are every sequence, each with
+    the same states as integrated one sequence at a time."""
     U = cfg.control_set()
-    seqs = np.array(list(itertools.product(range(len(U)), repeat=steps)))
-    x = np.tile(z, (len(seqs), 1))
-    T = np.full(len(seqs), np.inf)
+    x = np.asarray(z, float)[None, :]
+    T = np.full(1, np.inf)
     for k in range(steps):
-        u = U[seqs[:, k]]
+        x, T = np.repeat(x, len(U), axis=0), np.repeat(T, len(U))       # each prefix, then every control
+        u = np.tile(U, (len(x) // len(U), 1))
         for j in range(SUB):
             x = rk4_step(lambda z, uu, xp: cfg.model.f(z, uu, None, xp), x, u, H / SUB, np)
             inside = (np.hypot(x[:, 0], x[:, 1]) <= TOL_P) & (np.abs(wrap_angle(x[:, 2])) <= TOL_H)

@@ -269,7 +269,9 @@ def test_wall_clock_guard_stops_a_run(small_build, small_cfg_file):
 
 def test_unconverged_build_exits_2(small_config_text, tmp_path):
     """max_iterations above the propagation bound but too few to converge: exit 2, no file."""
-    text = edit_toml(small_config_text, max_iterations="31", tolerance="1e-12", points="[21, 21, 16]")
+    # the small config's own grid (the propagation bound is 30 sweeps either way): the build's
+    # compilations are the session's small build's, from the test session's JAX cache
+    text = edit_toml(small_config_text, max_iterations="31", tolerance="1e-12")
     cfg = _cfg_file(tmp_path, text)
     r = cli("build", cfg, "-o", tmp_path / "x.h5", "--quiet")
     assert r.returncode == 2, r.stderr

@@ -128,15 +128,17 @@ def test_mission_problems_name_start_in_obstacle_margin_and_covered_target():
 # ---------------------------------------------------------------- closed-loop quality, as suites
 @pytest.fixture(scope="module")
 def mixed_suite(default_build):
-    """120 seeded mixed runs (seed 11: not the seed the examples were tried with)."""
-    records = run_campaign(EXAMPLES / "unicycle.toml", default_build.path, MIXED, seed=11, runs=120, workers=2,
+    """90 seeded mixed runs (seed 11: not the seed the examples were tried with): ten cycles of
+    the campaign's 9 weighted kinds (6 obstacle-free, 3 with obstacles), so exactly the 60
+    obstacle-free and 30 obstacle runs the tests below ask for at least (120 runs before)."""
+    records = run_campaign(EXAMPLES / "unicycle.toml", default_build.path, MIXED, seed=11, runs=90, workers=2,
                            progress=False, controller_kwargs=NO_BUDGET)
     return records
 
 
 def test_mixed_suite_reaches_every_target_without_collision(mixed_suite):
     s = summarize(mixed_suite)
-    assert s["runs"] == 120 and s["success_rate"] == 1.0 and s["collisions"] == 0, s["failed"]
+    assert s["runs"] == 90 and s["success_rate"] == 1.0 and s["collisions"] == 0, s["failed"]
     assert set(s["statuses"]) <= {"ok"}, s["statuses"]
 
 

@@ -20,12 +20,22 @@ def _with(text, extra):
     return text.replace("\n[cloud]", extra + "\n[cloud]")
 
 
-def test_obstacle_cells_are_infeasible_and_the_value_goes_around(small_config_text):
-    free = load_vehicle_config("a.toml", text=small_config_text)
-    walled = load_vehicle_config("b.toml", text=_with(small_config_text, OBSTACLE))
+@pytest.fixture(scope="module")
+def walled_build(small_config_text, tmp_path_factory):
+    """The small config with OBSTACLE compiled in, built once for the module (its value is
+    solve_value(problem_from_config(cfg)), as the build solves it)."""
+    cfg = load_vehicle_config("d.toml", text=_with(small_config_text, OBSTACLE))
+    return cfg, build_tables(cfg, tmp_path_factory.mktemp("walled") / "t.h5")
+
+
+def test_obstacle_cells_are_infeasible_and_the_value_goes_around(small_config, small_build, walled_build):
+    # the two DP solutions as the builds solved them: solve_value(problem_from_config(...)) of the
+    # small config and of the same config with OBSTACLE (the session's and the module's build)
+    free, (walled, wb) = small_config, walled_build
     assert walled.value.constraints == Constraints(((3.0, 0.0, 1.0),))
-    Vf = solve_value(problem_from_config(free)).V
-    s = solve_value(problem_from_config(walled))
+    assert free.value.constraints is None
+    Vf = small_build.value.V
+    s = wb.value
     nodes = free.value.grid.nodes()
     inside = np.hypot(nodes[:, 0] - 3.0, nodes[:, 1]) <= 1.0
     assert np.all(s.V.ravel()[inside] == walled.value.v_max)
@@ -47,10 +57,8 @@ def test_shift_and_general_paths_agree_with_obstacles_and_bounds(small_config_te
     assert out.any() and np.all(a.V.ravel()[out] == p.v_max)
 
 
-def test_artifact_records_the_compiled_obstacles(small_config_text, tmp_path):
-    cfg = load_vehicle_config("d.toml", text=_with(small_config_text, OBSTACLE))
-    build_tables(cfg, tmp_path / "t.h5")
-    t = load_tables(tmp_path / "t.h5")
+def test_artifact_records_the_compiled_obstacles(walled_build):
+    t = load_tables(walled_build[1].path)
     assert json.loads(t.attrs["/value"]["constraints_json"])["obstacles"] == [[3.0, 0.0, 1.0]]
 
 
@@ -85,16 +93,15 @@ def test_cli_refuses_a_too_large_grid_with_exit_2(small_config_text, tmp_path):
     assert r.returncode == 2 and "GiB" in r.stderr and not (tmp_path / "x.h5").exists()
 
 
-def test_runtime_masks_paths_through_compiled_obstacles_and_the_mission_avoids_them(small_config_text, tmp_path):
+def test_runtime_masks_paths_through_compiled_obstacles_and_the_mission_avoids_them(walled_build, tmp_path):
     """Compiled obstacles move with the target: flying at the target from behind an obstacle
     the loop goes around it, with no collision."""
     from asmpc.config import load_scenario_config
     from asmpc.online import Controller
     from asmpc.sim import run_mission
     from tests.conftest import EXAMPLES
-    cfg = load_vehicle_config("d.toml", text=_with(small_config_text, OBSTACLE))
-    build_tables(cfg, tmp_path / "t.h5")
-    ctl = Controller(load_tables(tmp_path / "t.h5"), budget_us=1e7)
+    cfg, wb = walled_build
+    ctl = Controller(load_tables(wb.path), budget_us=1e7)
     target = (2.0, 1.0, np.pi / 2)                  # the obstacle sits 3 m ahead of the target pose
     (ox, oy, r), = ctl.compiled_obstacles_world(target)
     assert (ox, oy, r) == pytest.approx((2.0, 4.0, 1.0))

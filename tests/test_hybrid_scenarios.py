@@ -166,10 +166,10 @@ def test_overlap_check_scales_to_many_obstacles(tmp_path):
     assert "obstacles[5077]" in str(e.value) and "obstacles[5076]" in str(e.value)
 
 
-@pytest.mark.parametrize("name", REACHING + ["no_passage"])
-def test_figure_scenarios_hold_over_sensor_seeds_and_moved_starts(default_build, default_config, name):
-    """Not only the showcase draw: three other sensor seeds and starts moved by up to 0.2 m and
-    0.1 rad (the step's budget lifted so the outcome does not depend on the host's load)."""
+def _hold_over_draws(default_build, default_config, name, draws):
+    """Not only the showcase draw: other sensor seeds (200 + k) and starts moved by up to 0.2 m
+    and 0.1 rad (the step's budget lifted so the outcome does not depend on the host's load);
+    the draws k of ``draws`` out of one seeded sequence, so draw k is the same in either test."""
     import dataclasses
     from asmpc.config import load_scenario_config
     from asmpc.online import Controller, load_tables
@@ -177,9 +177,11 @@ def test_figure_scenarios_hold_over_sensor_seeds_and_moved_starts(default_build,
     ctl = Controller(load_tables(default_build.path), budget_us=1e7)
     base = load_scenario_config(EXAMPLES / f"{name}.toml")
     rng = np.random.default_rng(7)
-    for k in range(3):
-        sc = dataclasses.replace(base, start=(0.0, float(rng.uniform(-0.2, 0.2)), float(rng.uniform(-0.1, 0.1))),
-                                 sensor={**base.sensor, "seed": 200 + k})
+    for k in range(max(draws) + 1):
+        start = (0.0, float(rng.uniform(-0.2, 0.2)), float(rng.uniform(-0.1, 0.1)))
+        if k not in draws:
+            continue
+        sc = dataclasses.replace(base, start=start, sensor={**base.sensor, "seed": 200 + k})
         res = run_mission(ctl, default_config.model, default_config.cost, sc)
         js = res.to_json_dict()
         assert res.collisions == 0, (name, k)
@@ -190,3 +192,17 @@ def test_figure_scenarios_hold_over_sensor_seeds_and_moved_starts(default_build,
             if sc.obstacles:
                 assert js["min_clearance_m"] >= js["safety_distance_m"], (name, k)
         _check_log(js)
+
+
+@pytest.mark.parametrize("name", REACHING + ["no_passage"])
+def test_figure_scenarios_hold_over_another_sensor_seed_and_a_moved_start(default_build, default_config, name):
+    """Each scenario's outcome off the showcase draw: sensor seed 200 and a moved start."""
+    _hold_over_draws(default_build, default_config, name, draws=(0,))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", REACHING + ["no_passage"])
+def test_figure_scenarios_hold_over_sensor_seeds_and_moved_starts(default_build, default_config, name):
+    """Two more draws (seeds 201, 202). `make test-all`; the default suite flies draw 0 of the
+    same sequence (test_figure_scenarios_hold_over_another_sensor_seed_and_a_moved_start)."""
+    _hold_over_draws(default_build, default_config, name, draws=(1, 2))

@@ -19,28 +19,44 @@ from asmpc.offline import ValueProblem
 cfg = load_vehicle_config("s.toml", text=sys.stdin.read())
 p = problem_from_config(cfg)
 devs = jax.devices()
-out = {"devices": len(devs)}
+counts = [int(a) for a in sys.argv[1:]]
+out = {"devices": len(devs), **{str(n): {} for n in counts}}
 for method in ("shift", "general"):
     one = solve_value(p, devices=devs[:1], method=method)
-    many = solve_value(p, devices=devs, method=method)
-    out[method] = float(np.abs(one.V - many.V).max())
-    out[method + "_devices"] = many.devices
+    for n in counts:
+        many = solve_value(p, devices=devs[:n], method=method)
+        out[str(n)][method] = float(np.abs(one.V - many.V).max())
+        out[str(n)][method + "_devices"] = many.devices
 # a model without invariant axes (general path only), grid size not a multiple of the devices
 g = GridSpec((-2.0, -2.0), (2.0, 2.0), (21, 19), (False, False))
 q = ValueProblem(DoubleIntegrator(4.0), g, np.linspace(-4, 4, 9)[:, None], QuadraticRunningCost(0.0, (1.0, 1.0), (1.0,)),
                  dt_s=0.2, target=None, v_max=1e6, max_iterations=300, tolerance=1e-8)
-out["lq"] = float(np.abs(solve_value(q, devices=devs[:1]).V - solve_value(q, devices=devs).V).max())
+one = solve_value(q, devices=devs[:1]).V
+for n in counts:
+    out[str(n)]["lq"] = float(np.abs(one - solve_value(q, devices=devs[:n]).V).max())
 print(json.dumps(out))
 """
 
+COUNTS = (2, 4)
 
-@pytest.mark.parametrize("n", [2, 4])
-def test_sharded_dp_equals_single_device(n, small_config_text):
-    env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n}", JAX_PLATFORMS="cpu")
-    r = subprocess.run([sys.executable, "-c", SCRIPT], input=small_config_text, capture_output=True, text=True, env=env)
+
+@pytest.fixture(scope="module")
+def sharded(small_config_text):
+    """One process with max(COUNTS) forced CPU devices solves each problem on 1 device and on
+    the first n of them for every n in COUNTS (one process, not one per n: the single-device
+    solves and their compilations are shared; each sharded solve is its own)."""
+    env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={max(COUNTS)}", JAX_PLATFORMS="cpu")
+    r = subprocess.run([sys.executable, "-c", SCRIPT, *map(str, COUNTS)], input=small_config_text,
+                       capture_output=True, text=True, env=env)
     assert r.returncode == 0, r.stderr[-2000:]
-    out = json.loads(r.stdout.strip().splitlines()[-1])
-    assert out["devices"] == n and out["shift_devices"] == n
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("n", COUNTS)
+def test_sharded_dp_equals_single_device(n, sharded):
+    assert sharded["devices"] == max(COUNTS)
+    out = sharded[str(n)]
+    assert out["shift_devices"] == n and out["general_devices"] == n
     assert out["shift"] <= 1e-10 and out["general"] <= 1e-10 and out["lq"] <= 1e-10, out
 
 
