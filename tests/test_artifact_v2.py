@@ -186,8 +186,8 @@ def test_sliced_cloud_point_i_is_the_same_sequence_from_every_slice(lagged_build
     np.testing.assert_array_equal(t.cloud_points, c.points[0])
     np.testing.assert_array_equal(t.cloud_paths, c.paths[0])
     np.testing.assert_array_equal(t.cloud_cost, c.cost[0])
-    # the fallback point: the fallback sequence from the first slice's start
-    fb, _ = _reintegrate(cfg.model, cfg.cost, [0, 0, 0, 0.2], t.fallback_controls, h.segment_s, h.substeps_per_segment)
+    # the fallback point: the fallback sequence from the middle slice's start (velocity 0.6)
+    fb, _ = _reintegrate(cfg.model, cfg.cost, [0, 0, 0, 0.6], t.fallback_controls, h.segment_s, h.substeps_per_segment)
     np.testing.assert_allclose(t.fallback_point, fb[-1], atol=1e-12)
     a = t.attrs["/clouds/main"]
     assert a["hausdorff_slice"] == 1 and 0 < a["hausdorff_estimate"] <= a["hausdorff_bound"]

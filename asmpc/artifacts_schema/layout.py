@@ -37,7 +37,7 @@ GLOBAL_DATASETS = {
     "/controls/levels": ("float", "(Nu, m)", "control units", "Ω_ε, the discrete control set"),
     "/runtime/fallback_controls": ("float", "(K, m)", "control units", "control sequence of the fallback decision"),
     "/runtime/fallback_point": ("float", "(n,)", "state units, body frame",
-                                "end state of the fallback sequence (from the middle slice)"),
+                                "end state of the fallback sequence (from the middle slice, /runtime@fallback_slice)"),
 }
 
 #: datasets of every cloud /clouds/<name>/: name -> (dtype kind, shape, units, meaning)
