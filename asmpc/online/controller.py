@@ -41,6 +41,7 @@ from asmpc.online.cloud_order import coarse_to_fine_order
 from asmpc.online.entry import TargetEntry, path_running_cost
 from asmpc.online.obstacles import DetourCost, PathMask, cost_per_metre, running_estimate
 from asmpc.online.observer import DriftObserver
+from asmpc.online.escape import FIXED as FIXED_MANEUVERS, EscapeManeuvers, clear_fraction
 
 
 #: what the step accepts as a state: the model's n state values (x, y, ψ and, for a dynamic
@@ -118,7 +119,14 @@ class Controller:
     margin leaves room to turn away at the next step); the margin is dropped only when no
     path keeps it (status MARGIN_RELAXED). On-line obstacles also add a detour cost to the
     points whose straight line to the target they cross (:class:`~asmpc.online.obstacles.DetourCost`),
-    so the vehicle turns away while margin-keeping paths still exist. A path that enters the
+    so the vehicle turns away while margin-keeping paths still exist. With ``escape`` (the
+    default), an end point from which no maneuver (the hardest turns, holding the course, or
+    steering to a heading towards the target and holding it; chained from the cloud itself,
+    :mod:`asmpc.online.escape`) keeps the margin from the obstacles known costs up to v_max more
+    (v_max × the fraction of the way it is blocked): the vehicle turns away while it still can,
+    which a slow-turning vehicle with a yaw lag must do horizons before every path is blocked.
+    The best points by J are tested first, in batches, until none left can beat the best total
+    or the budget is spent. A path that enters the
     target set part-way is scored by its running cost up to entry (V = 0 there, as in the
     DP) and the decision lasts until entry only (``Decision.duration_s``).
 
@@ -134,7 +142,7 @@ class Controller:
                  obstacle_margin_m: float | None = None, replan_s: float | None = None,
                  detour_slack_m: float | None = None, detours: bool = True, mode: str = "as",
                  gamma_m: float | str = 0.0, n_gamma: int = 3, observe_current: bool | None = None,
-                 observer_gain: float = 0.3, corrections: str = "redecide"):
+                 observer_gain: float = 0.3, corrections: str = "redecide", escape: bool = True):
         self.tables = tables
         # RAS-MPC (SPEC §7): choose z* among points with margin >= γ (fixed, or "auto": estimated
         # on line by the drift observer), decide for Δ / n_gamma, and correct n_gamma - 1 times
@@ -203,6 +211,13 @@ class Controller:
         # detours are planned around radius + margin + slack: aiming exactly at the margin
         # leaves no cloud path that keeps it one step later
         self.detours = bool(detours)                 # False: mask only (V alone is the cost to go)
+        # end points from which no maneuver turns away from the known obstacles cost up to v_max
+        # more (asmpc/online/escape.py); False: the mask and the detours only
+        self.escape = bool(escape)
+        # the maneuvers keep the margin plus a slack that grows along them, by a quarter of the
+        # margin per horizon Δ: what one step found clear by its maneuvers, the next step (Δ
+        # further along them) still finds clear with that much to spare for the chaining's errors
+        self.escape_slack_per_delta_m = 0.25 * self.obstacle_margin_m
         self.detour_slack_m = float(self.obstacle_margin_m if detour_slack_m is None else detour_slack_m)
         if not (self.detour_slack_m >= 0 and math.isfinite(self.detour_slack_m)):
             raise ValueError(f"detour_slack_m must be >= 0, got {detour_slack_m!r}")
@@ -303,6 +318,20 @@ class Controller:
             self._margin_min = None
             self.max_margin_m = None
         self._gpts, self._gcost = gpts, gcost
+        # the maneuvers that follow every end point (hardest left / right, hold the course),
+        # chained from the cloud itself: the escape test of the step (asmpc/online/escape.py)
+        self._escape = None
+        if self.escape:
+            va = list(vel_axes) if P > 1 else []
+            self._escape = EscapeManeuvers(
+                np.stack([s_.paths for s_ in self._slices]),
+                np.stack([s_.points[:, va] for s_ in self._slices]) if va else np.zeros((P, self._N, 0)),
+                self._leaves, cloud.slice_lower, cloud.slice_upper, cloud.slice_points, self._sample_s)
+            self._esc_t = (self._escape.t + cloud.delta_s).astype(np.float32)   # sample times from now [s]
+            self._esc_grow = (self.escape_slack_per_delta_m * self._escape.t / cloud.delta_s).astype(np.float32)
+            self._esc_slack_max = float(self._esc_grow.max()) if self._esc_grow.size else 0.0
+        self._jall = np.full(self._N, math.inf)                      # J of every point (escape test)
+        self._esc_ns = 30_000.0                                      # running estimate of one batch [ns]
         self._near = mid
         # RAS corrections through A_f ∩ A_b: the clouds at the intermediate times jΔ/N_γ, when
         # the tables hold them ([cloud] intermediate = N_γ); else the Δ cloud's path samples
@@ -894,6 +923,7 @@ class Controller:
             # compiled obstacles move with the target; paths through them are masked too
             world = np.asarray(self.compiled_obstacles_world(t), float).reshape(-1, 3)
             obs = world if obs is None else np.vstack([obs, world])
+        esc_obs = obs                              # what the escape test keeps clear of (drift: by sample)
         if drifting and obs is not None:
             # any path sample drifts by at most |c| Δ: masking against the inflated circles is conservative
             obs = obs.copy()
@@ -986,7 +1016,13 @@ class Controller:
                                           (cb * cx + sb * cy, -sb * cx + cb * cy) if drifting else None)
             if not len(entries[0]):
                 entries = None
-        best_j, best_i, evaluated = self._evaluate(deadline, blocked, penalty, cut)
+        escaping = self._escape is not None and esc_obs is not None
+        best_j, best_i, evaluated = self._evaluate(deadline, blocked, penalty, cut, self._jall if escaping else None)
+        esc_pen = 0.0
+        if escaping and best_i >= 0 and math.isfinite(best_j):
+            cur_b = (cb * cx + sb * cy, -sb * cx + cb * cy) if drifting else None
+            best_j, best_i, esc_pen = self._escape_pick(s, esc_obs, margin, cur_b, deadline, cut, best_j, best_i,
+                                                        tx, ty)
         best_k = None
         if entries is not None:
             paths, ks, costs = entries
@@ -999,7 +1035,8 @@ class Controller:
                     best_j, best_i, best_k = float(costs[e]), int(paths[e]), int(ks[e])
         if best_i < 0 or not math.isfinite(best_j):
             return self._fallback(Status.UNREACHABLE, t0, full, "no cloud point has a finite value")
-        if best_k is None and best_j - self._full_cost[best_i] - (0.0 if penalty is None else penalty[best_i]) >= self._v_max:
+        if best_k is None and best_j - self._full_cost[best_i] - (0.0 if penalty is None else penalty[best_i]) \
+                - esc_pen >= self._v_max:
             return self._fallback(Status.UNREACHABLE, t0, full, "no cloud point can reach the target (V = v_max)")
         k = self._replan_k if best_k is None else min(best_k, self._replan_k)
         duration = k * self._sample_s
@@ -1013,7 +1050,9 @@ class Controller:
         msg = "; ".join(([f"budget {self.budget_us:g} us: " + ", ".join(cut)] if cut else []) +
                         ([f"clearance margin {margin} m relaxed to {kept:g} m: no path kept it"] if relaxed else []) +
                         ([f"enters the target after {duration:.2f} s"] if best_k is not None and best_k == k else []) +
-                        ([_INSIDE] if inside_target else []) + ([notes] if notes else []))
+                        ([_INSIDE] if inside_target else []) + ([notes] if notes else []) +
+                        ([f"no maneuver after the chosen path stays clear of the obstacles known "
+                          f"({1.0 - esc_pen / self._v_max:.0%} of the way)"] if esc_pen > 0 and best_k is None else []))
         return Decision(self._controls[best_i][:segs], self._segment_s, pred, best_j, self._order_list[best_i],
                         status, elapsed, evaluated, msg, duration_s=duration, margin_relaxed=relaxed)
 
@@ -1098,9 +1137,97 @@ class Controller:
                 out += w * (dx * dx + dy * dy)
         return out
 
-    def _evaluate(self, deadline, blocked, penalty, cut):
+    #: candidates tested per batch by the escape test (best J first)
+    ESCAPE_BATCH = 64
+
+    def _escape_setup(self, s, obs, margin):
+        """The obstacles of ``obs`` (k, 3, world) that a maneuver can reach, in the body frame
+        with their keep radius (k', 3), and the corner slices (weight, slice) the maneuvers are
+        blended from; None when no obstacle is in reach of a maneuver."""
+        em = self._escape
+        cb, sb = math.cos(s[2]), math.sin(s[2])
+        dx, dy = obs[:, 0] - s[0], obs[:, 1] - s[1]
+        dist = np.sqrt(dx * dx + dy * dy)
+        r = obs[:, 2]
+        sel = np.flatnonzero(dist - r <= margin + self._esc_slack_max + em.reach)
+        if sel.size == 0:
+            return None
+        dx, dy, dist, r = dx[sel], dy[sel], dist[sel], r[sel]
+        # the maneuvers keep the margin (a vehicle already inside it: no closer than now), plus
+        # the growing slack (clear_fraction's ``grow``)
+        keep_r = r + np.minimum(margin, np.maximum(dist - r, 0.0))
+        obs_b = np.column_stack([cb * dx + sb * dy, -sb * dx + cb * dy, keep_r]).astype(np.float32)
+        if self._loaded == -1:          # the blend of the corner slices, as the values and predictions
+            corners = [(w, q) for w, q in zip(self._selector.weights.tolist(), self._selector.index) if w]
+        else:
+            corners = [(1.0, self._near if self._multi else 0)]
+        return obs_b, corners
+
+    #: steer-then-hold maneuvers tested per candidate: those whose line passes nearest the target
+    ESCAPE_AIMS = 2
+
+    def _escape_samples(self, corners, I, tx, ty):
+        """Maneuver samples x, y (B, C', M) [m] of the points ``I``, body frame: the fixed
+        maneuvers (hardest turns, hold) and the ESCAPE_AIMS steer-then-hold ones whose held line
+        passes nearest the target (tx, ty) [m, body frame] ahead of it."""
+        em = self._escape
+        end = em.end_pose(corners, I)
+        F, C = FIXED_MANEUVERS, len(em.maneuvers)
+        if C <= F + self.ESCAPE_AIMS:
+            return em.samples(corners, I, end)
+        # which to test: from the heaviest corner slice alone (a choice, not a test)
+        Lz = em.lines([max(corners)] if len(corners) > 1 else corners, I, end, F)   # (B, C - F, 2)
+        p1 = Lz[..., 0]
+        d = Lz[..., 1] - p1
+        w = d.conj() * (complex(tx, ty) - p1)                          # |d| (along + i across)
+        off = np.abs(w.imag) / np.maximum(np.abs(d), 1e-6)
+        off[w.real <= 0.0] = np.inf                                # the target behind the held line
+        sel = np.empty((len(I), F + self.ESCAPE_AIMS), dtype=np.int64)
+        sel[:, :F] = np.arange(F)
+        sel[:, F:] = F + np.argpartition(off, self.ESCAPE_AIMS - 1, axis=1)[:, :self.ESCAPE_AIMS]
+        return em.samples(corners, I, end, sel)
+
+    def _escape_pick(self, s, obs, margin, cur_b, deadline, cut, best_j, best_i, tx, ty):
+        """The escape test (asmpc/online/escape.py) on the best points first: J + v_max × (1 −
+        clear fraction), batch by batch in increasing J until no untested point can beat the best
+        total (the penalty is >= 0), or the deadline. ``obs`` (k, 3) world circles, ``cur_b`` the
+        current in the body frame [m/s] or None. Returns (J, index, escape penalty) of the pick."""
+        setup = self._escape_setup(s, obs, margin)
+        if setup is None:
+            return best_j, best_i, 0.0
+        obs_b, corners = setup
+        J = self._jall
+        order = np.argsort(J, kind="stable")
+        tot_best, i_best, pen_best = math.inf, best_i, 0.0
+        B, vmax = self.ESCAPE_BATCH, self._v_max
+        tested = 0
+        for lo in range(0, self._N, B):
+            I = order[lo:lo + B]
+            Jb = J[I]
+            if not Jb[0] < tot_best:          # sorted: nothing here (or later) beats the best total
+                break
+            start = work_ns()
+            if start + self._esc_ns > deadline:
+                cut.append(f"escape test on {tested} of the points")
+                break
+            X, Y = self._escape_samples(corners, I, tx, ty)
+            frac = clear_fraction(X, Y, obs_b, cur_b, self._esc_t, self._esc_grow)
+            tot = Jb + vmax * (1.0 - frac)
+            k = int(np.argmin(tot))
+            if tot[k] < tot_best:
+                tot_best, i_best, pen_best = float(tot[k]), int(I[k]), float(vmax * (1.0 - frac[k]))
+            tested += len(I)
+            self._esc_ns = running_estimate(self._esc_ns, work_ns() - start, 0.1)
+        if not tested:
+            return best_j, best_i, 0.0
+        return tot_best, i_best, pen_best
+
+    def _evaluate(self, deadline, blocked, penalty, cut, keep=None):
         """cost + V (+ detour) at the cloud points, masked; one pass if the time left allows it,
-        else chunk by chunk while each chunk's measured time fits. Returns (J, index, points)."""
+        else chunk by chunk while each chunk's measured time fits. Returns (J, index, points);
+        ``keep`` (N,), if given, receives every point's J (inf where masked or not evaluated)."""
+        if keep is not None:
+            keep.fill(math.inf)
         now = work_ns()
         if now + 1.5 * self._full_ns <= deadline:
             parts = [(self._full, 0, (0, self._N))]
@@ -1122,6 +1249,8 @@ class Controller:
                 np.add(j, penalty[lo:hi], out=j)
             if blocked is not None:
                 np.copyto(j, math.inf, where=blocked[lo:hi])
+            if keep is not None:
+                keep[lo:hi] = j
             k = int(j.argmin())
             if j[k] < best_j:
                 best_j, best_i = float(j[k]), lo + k

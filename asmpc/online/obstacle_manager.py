@@ -11,7 +11,10 @@ of one full sweep of the forward range sensor, world points [m]):
    could not fly through: such a gap is closed by construction (the fitted circle covers both
    obstacles);
 2. each contour becomes a circle (:func:`~asmpc.online.contour_circles.contour_circle`, grown
-   by ``pad_m``): what the step masks and what the detour cost goes around;
+   by ``pad_m``): what the step masks and what the detour cost goes around; a contour that is
+   no circle is masked as a chain, and where the points at one of its ends are an arc, that
+   arc's circle is masked too (the flank of an obstacle whose far side the sensor has not seen:
+   a vehicle rounding the end of the chain would otherwise meet the rest of that obstacle);
 3. the crossover candidates (SPEC §8: extreme points of the contours in view, ordered right to
    left) are kept when they are usable:
 
@@ -42,10 +45,15 @@ The automata's context (:meth:`context`): an obstacle is present while the lates
 returned something; ``time_in_range_s`` counts from the first sweep of the present run of
 sweeps with returns, ``time_clear_s`` from the last sweep that returned something (from 0 if
 none ever did). ``contour_time_s`` counts from the "obstacle in range" event while the
-manager reads the contour. ``contour_detected`` holds once the contours' extreme points have
-stayed fixed over one sweep period — two sweeps agree, within the map's ``fixed_tol_m`` plus two
-beam spacings of arc at the point's range (the extreme return of a far obstacle jumps by a beam
-when one drops out) — and stays latched until the obstacle is overcome. ``crossover_points`` is
+manager reads the contour. ``contour_detected`` holds once the reading has held still over one
+sweep period — the contours in view (holding a return of the sweep) keep their number and
+their extreme points, or one of the sweep's crossover points keeps its place, two sweeps
+agreeing within the map's ``fixed_tol_m`` plus two beam spacings of arc at the point's range
+(the extreme return of a far obstacle jumps by a beam when one drops out); with no crossover
+point (which aborts), over two sweep periods — and stays latched until the obstacle is
+overcome. Contours out of view are left out: with a long-range sensor the extremes of an
+obstacle beside or behind the vehicle, seen from the moving vehicle, swing while nothing new is
+learned about it, and new obstacles keep coming into view far ahead. ``crossover_points`` is
 the number of usable candidates: those of the latest sweep with a contour in view, and those of
 the sweeps of the last 3 T_rd not replaced since and still usable (the thesis fixes crossover
 points for 3 T_rd; a vehicle turning in Explore loses part of a wide obstacle from its view);
@@ -177,6 +185,10 @@ class ObstacleManager:
         self.choices: list = []              # (t_s, x, y, kind) each time a crossover point is chosen
         self._v_cache: dict = {}             # (candidate x, y, target x, y) -> V from the candidate
         self._chain_pts = np.zeros((0, 2))   # every chain contour's points, for the clearance tests
+        self._view_ext: Optional[list] = None   # extreme points of the contours in view at the last sweep
+        self._view_fixed_since: Optional[float] = None
+        self._cand_prev: list = []              # this sweep's fresh crossover points, for the next
+        self._cand_fixed_since: Optional[float] = None
         half = c.aperture_rad
         self._spacing = 2.0 * half / max(c.rays - 1, 1) if c.rays > 1 else 2.0 * half
         self._edge = half - self._spacing * 0.25 if c.rays > 1 else math.inf
@@ -191,6 +203,15 @@ class ObstacleManager:
         self.shapes = [sh for sh in (self._shape(k, pose) for k in cs) if sh is not None]
         self.circles = [sh.circle for sh in self.shapes if sh.kind == "circle"]
         self.polylines = [sh.points for sh in self.shapes if sh.kind == "chain"]
+        # a chain's ends are the flanks of obstacles whose far side the sensor has not seen: where
+        # the points near an end are an arc, its circle is masked too (the unseen flank included),
+        # or a vehicle turning round the end of the chain meets the rest of that obstacle
+        for sh in self.shapes:
+            if sh.kind == "chain":
+                for end in (sh.contour.right, sh.contour.left):
+                    side = self._side(sh, end)
+                    if side is not sh.circle and side not in self.circles:
+                        self.circles.append(side)
         self._chain_pts = np.vstack([sh.points for sh in self.shapes if sh.kind == "chain"] or [np.zeros((0, 2))])
         if rets:
             if not self._present:
@@ -217,9 +238,59 @@ class ObstacleManager:
                 rr = math.hypot(sh.contour.right[0] - pose[0], sh.contour.right[1] - pose[1]) > far
                 rl = math.hypot(sh.contour.left[0] - pose[0], sh.contour.left[1] - pose[1]) > far
                 view.append((sh, bool((b <= -self._edge).any()) or rr, bool((b >= self._edge).any()) or rl))
+        self._fixed_in_view([sh.contour for sh, _, _ in view], pose, t)
         if view:
             fresh = self._usable(view, pose, bear, np.array([r.range_m for r in rets], float))
+            self._fixed_candidates(fresh, pose, t)
             self.candidates = self._remember(fresh, t)
+
+    def _fixed_candidates(self, fresh, pose, t) -> None:
+        """Restart the candidates' "fixed" clock unless one of this sweep's crossover points lies
+        within the map's tolerance of one of the last sweep's (the contour reading has given a
+        crossover point that holds still, whatever new obstacles come into view farther on)."""
+        m = self.map
+        vx, vy = float(pose[0]), float(pose[1])
+        held = False
+        for f in fresh:
+            tol = m.fixed_tol_m + m.angular_tol_rad * math.hypot(f.point[0] - vx, f.point[1] - vy)
+            if any((f.point[0] - q[0]) ** 2 + (f.point[1] - q[1]) ** 2 <= tol * tol for q in self._cand_prev):
+                held = True
+                break
+        if not held:
+            self._cand_fixed_since = float(t) if fresh else None
+        self._cand_prev = [f.point for f in fresh]
+
+    def _fixed_in_view(self, contours, pose, t) -> None:
+        """Restart the "fixed" clock unless the contours in view (holding a return of this sweep)
+        are as many as at the last sweep with their extreme points within the map's tolerance
+        (``fixed_tol_m`` plus its angular tolerance times the range). Contours out of view are
+        left out: their extremes as seen from a vehicle passing them swing with the viewpoint
+        while nothing is learned about them (a 40 m sensor keeps obstacles beside and behind in
+        the map)."""
+        ext = [(k.right, k.left) for k in contours]
+        m = self.map
+        same = self._view_ext is not None and len(ext) == len(self._view_ext) and bool(ext)
+        if same:
+            vx, vy = float(pose[0]), float(pose[1])
+            for (ra, la), (rb, lb) in zip(self._view_ext, ext):
+                for p, q in ((ra, rb), (la, lb)):
+                    tol = m.fixed_tol_m + m.angular_tol_rad * math.hypot(q[0] - vx, q[1] - vy)
+                    if (p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2 > tol * tol:
+                        same = False
+        if not same:
+            self._view_fixed_since = float(t)
+        self._view_ext = ext
+
+    def fixed_s(self, t: float) -> float:
+        """How long [s] the contour reading has held still: the contours in view their number
+        and extreme points (:meth:`_fixed_in_view`), or some crossover point its place
+        (:meth:`_fixed_candidates`), whichever is longer; 0 before a sweep with a contour in view."""
+        out = 0.0
+        if self._view_fixed_since is not None and self._view_ext:
+            out = max(0.0, float(t) - self._view_fixed_since)
+        if self._cand_fixed_since is not None and self._cand_prev:
+            out = max(out, float(t) - self._cand_fixed_since)
+        return out
 
     def _remember(self, fresh, t) -> list:
         """The usable candidates after a sweep with a contour in view: this sweep's, and those
@@ -367,8 +438,6 @@ class ObstacleManager:
             self._place = place
         in_range = (t - self._first_seen) if self._present and self._first_seen is not None else 0.0
         clear = 0.0 if self._present else (t - self._last_seen if self._last_seen is not None else t)
-        if place == "read_contour" and not self._detected and self.map.fixed_s(t) >= c.T_rd_s - 1e-9:
-            self._detected = True
         n = len(self.candidates)
         if position is not None and target is not None and \
                 self._line_clear(float(position[0]), float(position[1]), float(target[0]), float(target[1]), c.keep_m):
@@ -376,6 +445,12 @@ class ObstacleManager:
         if place == "update_contour" and self.chosen is not None and \
                 self._clear(self.chosen.point, c.keep_m):
             n += 1
+        # the reading concludes once it held still for one sweep period; with no crossover point
+        # (which aborts the mission) only after a second one: a point seen on the next sweep
+        # (a gap resolved as the vehicle closes in, the way to the target opening) counts
+        if place == "read_contour" and not self._detected and \
+                self.fixed_s(t) >= (1 if n > 0 else 2) * c.T_rd_s - 1e-9:
+            self._detected = True
         reading = place == "read_contour" and self._read_since is not None
         return {"T_rd_s": c.T_rd_s, "delta_s": c.delta_s, "time_in_range_s": max(in_range, 0.0),
                 "time_clear_s": max(clear, 0.0),
