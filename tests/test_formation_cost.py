@@ -49,3 +49,37 @@ def test_bad_attractors_get_the_fallback(small_tables, bad):
     from asmpc.online import Controller, Status
     d = Controller(small_tables).step((0.0, 0.0, 0.0), (6.0, 0.0, 0.0), formation=bad)
     assert d.status is Status.INVALID_FORMATION and d.is_fallback
+
+
+def test_the_fast_path_scores_exactly_the_direct_sum_and_decides_as_the_general_path(small_tables):
+    """Without obstacles the formation term runs on the fast path (W |p − ā|² + spread, body
+    frame); with a far obstacle (which changes nothing) the general path runs. Both must pick the
+    same point with J = values + Σ w |p_end − a|² computed directly, under a current too, and far
+    from the origin (no cancellation)."""
+    from asmpc.online import Controller
+    c = Controller(small_tables, budget_us=1e7)
+    rng = np.random.default_rng(3)
+    for k in range(40):
+        off = 1e5 if k % 4 == 0 else 0.0
+        s = (off + rng.uniform(-2, 2), rng.uniform(-2, 2), rng.uniform(-3, 3))
+        t = (s[0] + rng.uniform(3, 6), s[1] + rng.uniform(-2, 2), 0.0)
+        att = [(s[0] + rng.uniform(-1, 3), s[1] + rng.uniform(-2, 2), float(rng.choice([0.0, 0.5, 5.0, 20.0])))
+               for _ in range(int(rng.integers(1, 4)))]
+        cur = None if k % 2 else (float(rng.uniform(-0.1, 0.1)), float(rng.uniform(-0.1, 0.1)))
+        fast = c.step(s, t, current=cur, formation=att)
+        far = (s[0] - 500.0, s[1] + 500.0, 1.0)
+        general = c.step(s, t, obstacles=[far], current=cur, formation=att)
+        assert fast.status.value == general.status.value == "ok"
+        assert fast.index == general.index
+        assert fast.value == pytest.approx(general.value, rel=1e-12, abs=1e-9)
+        # the direct sum at the chosen point
+        plain = c.step(s, t, current=cur)
+        ends = _world_ends(c, s)
+        if cur is not None:
+            ends = ends + np.asarray(cur) * c._delta_s
+        i, j = c._order_list.index(fast.index), c._order_list.index(plain.index)   # controller order
+        direct = sum(w * ((ends[:, 0] - x) ** 2 + (ends[:, 1] - y) ** 2) for x, y, w in att)
+        assert plain.status.value == "ok"
+        tol = 1e-9 + 1e-12 * abs(fast.value)
+        assert fast.value - direct[i] >= plain.value - tol          # its cost + V, no better than the best
+        assert fast.value <= plain.value + direct[j] + tol          # no worse than the plain choice with its term

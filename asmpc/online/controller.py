@@ -80,6 +80,9 @@ class _Slice:
         self.detour = DetourCost(self.paths[:, -1, 0], self.paths[:, -1, 1], self.paths[:, -1, 2], self.reach,
                                  cost_per_m)
         self.full_paths = full                                # for predictions (velocities too)
+        ex, ey = self.paths[:, -1, 0], self.paths[:, -1, 1]   # end positions, x, y, |p|² (formation term)
+        self.formation_end = np.ascontiguousarray(np.stack([ex, ey, ex * ex + ey * ey]))
+        self.formation_end.setflags(write=False)
         self.pred_list = full[:, replan_k].tolist()           # state where a replanned decision ends
 
 
@@ -960,8 +963,8 @@ class Controller:
         if self._entry_on and tx * tx + ty * ty <= r_entry2:     # the target within reach
             inside_target = math.hypot(ex, ey) <= self._entry.tol_p and abs(eth) <= self._entry.tol_h
             near_target = not inside_target
-        if obs is None and not near_target and attract is None:
-            fast = self._fast(t0, full, budget_ns, inside_target, (cx, cy) if drifting else None, notes)
+        if obs is None and not near_target:
+            fast = self._fast(t0, full, budget_ns, inside_target, (cx, cy) if drifting else None, notes, attract)
             if fast is not None:   # no obstacle, no entry: the common step
                 return fast
         if c0 is None:                                  # CPU clock at the step's start, estimated
@@ -1056,22 +1059,29 @@ class Controller:
         return Decision(self._controls[best_i][:segs], self._segment_s, pred, best_j, self._order_list[best_i],
                         status, elapsed, evaluated, msg, duration_s=duration, margin_relaxed=relaxed)
 
-    def _fast(self, t0, s, budget_ns, inside_target=False, current=None, notes=""):
-        """The obstacle-free step far from the target: one pass over the cloud, nothing else.
-        None when the budget does not cover 1.5 passes (the general path chunks it)."""
+    def _fast(self, t0, s, budget_ns, inside_target=False, current=None, notes="", attract=None):
+        """The obstacle-free step far from the target: one pass over the cloud, plus the
+        formation term if ``attract`` (k, 3) is given, nothing else. None when the budget does
+        not cover 1.5 passes (the general path chunks it)."""
         start = time.perf_counter_ns()
         if (start - t0) + 1.5 * self._full_ns > budget_ns:
             return None
         cv = self._full
         cv.set_map(self._map)
         j = cv.values(0)
+        fp = 0.0
+        if attract is not None:
+            pen = self._formation_cost(s, attract, current)
+            j = j + pen
         i = int(j.argmin())
         best_j = float(j[i])
+        if attract is not None:
+            fp = float(pen[i])
         end = time.perf_counter_ns()
         self._full_ns = running_estimate(self._full_ns, end - start, 0.1)
         if not math.isfinite(best_j):
             return self._fallback(Status.UNREACHABLE, t0, s, "no cloud point has a finite value")
-        if best_j - self._full_cost[i] >= self._v_max:
+        if best_j - self._full_cost[i] - fp >= self._v_max:
             return self._fallback(Status.UNREACHABLE, t0, s, "no cloud point can reach the target (V = v_max)")
         k = self._replan_k
         ctl = self._controls[i] if k == self._n_samples else self._controls[i][:self._replan_segs]
@@ -1121,20 +1131,31 @@ class Controller:
         return det.penalty
 
     def _formation_cost(self, s, attract, drift=None):
-        """Σ_k w_k |p_end − a_k|² (N,) over the cloud's end positions in the world (the nearest
-        slice's, controller order), drifted by ``drift`` · Δ [cost units]."""
-        pts = self._slice.paths[:, -1]                       # (N, 3) body-frame end poses
-        c, sn = math.cos(s[2]), math.sin(s[2])
+        """Σ_k w_k |p_end − a_k|² (N,) over the cloud's end positions (the nearest slice's,
+        controller order; the vehicle at ``s``, drifted by ``drift`` · Δ) [cost units].
+
+        Computed as W |p − ā|² + Σ_k w_k |a_k − ā|² with W = Σ w_k and ā the weighted mean of
+        the attractors, in the body frame: three passes over the cloud whatever the number of
+        attractors, with the end points' |p|² stored per slice."""
+        end = self._slice.formation_end                      # (3, N): x, y, |p|² [m, m, m²]
         ox, oy = s[0], s[1]
         if drift is not None:
             ox, oy = ox + drift[0] * self._delta_s, oy + drift[1] * self._delta_s
-        wx = ox + c * pts[:, 0] - sn * pts[:, 1]
-        wy = oy + sn * pts[:, 0] + c * pts[:, 1]
-        out = np.zeros(len(wx))
-        for ax, ay, w in attract.tolist():
+        W = sx = sy = sq = 0.0            # the attractors are few: scalar sums, relative to (ox, oy)
+        for x, y, w in attract.tolist():
             if w > 0.0:
-                dx, dy = wx - ax, wy - ay
-                out += w * (dx * dx + dy * dy)
+                x, y = x - ox, y - oy
+                W, sx, sy, sq = W + w, sx + w * x, sy + w * y, sq + w * (x * x + y * y)
+        if W <= 0.0:
+            return np.zeros(end.shape[1])
+        ax, ay = sx / W, sy / W                              # ā − o (world axes) [m]
+        spread = max(sq - W * (ax * ax + ay * ay), 0.0)      # Σ w_k |a_k − ā|²
+        c, sn = math.cos(s[2]), math.sin(s[2])
+        bx, by = c * ax + sn * ay, -sn * ax + c * ay         # ā, body frame [m]
+        out = end[2] * W
+        out += end[0] * (-2.0 * W * bx)
+        out += end[1] * (-2.0 * W * by)
+        out += W * (bx * bx + by * by) + spread
         return out
 
     #: candidates tested per batch by the escape test (best J first)
