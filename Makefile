@@ -62,6 +62,7 @@ bench: $(TABLES) $(AUV_TABLES) build/lauv_depth.h5
 	$(BIN)/python benchmarks/bench_depth.py --tables build/lauv_depth.h5
 	$(BIN)/python benchmarks/bench_onboard.py --tables build/lauv_depth.h5 --default-tables $(TABLES) --minutes 10 --realtime 10
 	$(BIN)/python benchmarks/bench_hybrid.py --tables $(TABLES)
+	$(BIN)/python benchmarks/bench_formation.py --tables $(TABLES)
 	$(BIN)/python benchmarks/bench_identify.py
 	$(BIN)/python benchmarks/slice_accuracy.py build/lauv.h5
 	$(BIN)/python benchmarks/slice_accuracy.py build/remus100.h5
