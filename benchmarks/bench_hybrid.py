@@ -6,6 +6,14 @@ the controller's step (with the sensed circles and chains), the automata and the
 choice, the sweep processing (contours, circles, crossover candidates) of the sweeps taken at
 the decision's instant, and their sum: the time a single-threaded onboard loop would spend on
 that decision. Medians, p99, p99.9 and max, against the tables' budget.
+
+Each run is flown a second time with the sweeps processed in their own process
+(:class:`asmpc.onboard.sweeps.SweepProcess`, as on a vehicle): the control side then spends per
+decision the step, the automata and, when a sweep's result arrived, its adoption (receiving and
+unpickling the snapshot). The bench waits for each sweep's result before flying on, so the two
+flights are the same mission; the wait is not control-side time (on board the control loop
+adopts whatever has arrived at its tick). ``--realtime PRIO`` runs the bench at SCHED_FIFO (the
+onboard setting), so preemption by other jobs on the host does not count as step time.
 """
 
 from __future__ import annotations
@@ -14,6 +22,7 @@ import argparse
 import dataclasses
 import json
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -28,14 +37,23 @@ def main(argv=None):
     ap.add_argument("--config", default=str(ROOT / "examples" / "unicycle.toml"))
     ap.add_argument("--seeds", type=int, default=12, help="runs per scenario (sensor seed, start offset)")
     ap.add_argument("--json", default="build/bench_hybrid.json")
+    ap.add_argument("--realtime", type=int, default=0, metavar="PRIO",
+                    help="run at SCHED_FIFO priority PRIO (1-99; needs the right to; 0: ordinary scheduling)")
     a = ap.parse_args(argv)
     from asmpc.config import load_scenario_config, load_vehicle_config
     from asmpc.online import Controller, load_tables
+    from asmpc.online import obstacle_manager as om
+    from asmpc.onboard import set_realtime
+    from asmpc.onboard.sweeps import SweepProcess, adopt
     from asmpc.sim import run_mission
+    if a.realtime:
+        set_realtime(a.realtime)
     cfg = load_vehicle_config(a.config)
     tb = load_tables(a.tables)
     ctl = Controller(tb)
     step, auto, sweep, total, modes = [], [], [], [], {}
+    ctl_total, adopt_all, child_us, split_modes = [], [], [], {}
+    inline_sweep = om.ObstacleManager.sweep
     rng = np.random.default_rng(0)
     for name in SCENARIOS:
         base = load_scenario_config(ROOT / "examples" / f"{name}.toml")
@@ -50,13 +68,49 @@ def main(argv=None):
             w = np.asarray(hy["_decision_sweep_us"], float)
             n = min(len(s), len(h), len(w))
             step.extend(s[:n]), auto.extend(h[:n]), sweep.extend(hy["_sweep_us"]), total.extend(s[:n] + h[:n] + w[:n])
+            # the same run, the sweeps in their own process
+            adopted = {}
+            procs = {}
+
+            def split(self, returns, pose, t, procs=procs, adopted=adopted):
+                proc = procs.get(id(self))
+                if proc is None:
+                    proc = procs[id(self)] = SweepProcess(self.config)
+                proc.submit(returns, pose, t)
+                proc.wait(60.0)
+                w0 = time.perf_counter()
+                snap = proc.latest()
+                if snap is not None:
+                    adopt(self, snap)
+                adopted[float(t)] = (time.perf_counter() - w0) * 1e6
+            om.ObstacleManager.sweep = split
+            try:
+                res2 = run_mission(ctl, cfg.model, cfg.cost, sc)
+            finally:
+                om.ObstacleManager.sweep = inline_sweep
+                for proc in procs.values():
+                    child_us.extend(proc.sweep_us)
+                    proc.close()
+            hy2 = res2.hybrid
+            split_modes[hy2["final_mode"]] = split_modes.get(hy2["final_mode"], 0) + 1
+            s2 = np.asarray(res2.step_us, float)
+            h2 = np.asarray(hy2["_decision_hybrid_us"], float)
+            ts = [r.t for r in res2.records]
+            n2 = min(len(s2), len(h2), len(ts))
+            ad = np.array([adopted.get(float(t), 0.0) for t in ts[:n2]])
+            ctl_total.extend(s2[:n2] + h2[:n2] + ad)
+            adopt_all.extend(adopted.values())
     budget = float(ctl.budget_us)
-    out = {"budget_us": budget, "final_modes": modes, "runs": len(SCENARIOS) * a.seeds}
+    out = {"budget_us": budget, "final_modes": modes, "final_modes_split": split_modes,
+           "runs": len(SCENARIOS) * a.seeds, "realtime_priority": a.realtime}
     print(f"\nhybrid architecture, {out['runs']} runs of {len(SCENARIOS)} scenarios; final modes {modes}")
     print(f"{'per decision':46s} {'n':>6s} {'p50 µs':>9s} {'p99 µs':>9s} {'p99.9 µs':>9s} {'max µs':>9s}")
     for label, v in (("controller step (sensed circles + chains)", step), ("automata + crossover choice", auto),
                      ("sweep processing (per sweep)", sweep),
-                     ("decision total: step + automata + sweep at t", total)):
+                     ("decision total: step + automata + sweep at t", total),
+                     ("sweeps in their own process: sweep (child)", child_us),
+                     ("  adopting a sweep's snapshot (control side)", adopt_all),
+                     ("  control side total: step + automata + adopt", ctl_total)):
         v = np.asarray(v, float)
         row = {"n": int(v.size), "p50_us": float(np.percentile(v, 50)), "p99_us": float(np.percentile(v, 99)),
                "p999_us": float(np.percentile(v, 99.9)), "max_us": float(v.max())}
@@ -64,8 +118,11 @@ def main(argv=None):
         print(f"{label:46s} {row['n']:6d} {row['p50_us']:9.1f} {row['p99_us']:9.1f} {row['p999_us']:9.1f} "
               f"{row['max_us']:9.1f}")
     tot = out["decision total: step + automata + sweep at t"]["p999_us"]
-    print(f"budget target: decision total p99.9 <= {budget:.0f} µs: {'met' if tot <= budget else 'MISSED'} "
+    print(f"budget target, one thread: decision total p99.9 <= {budget:.0f} µs: {'met' if tot <= budget else 'MISSED'} "
           f"({tot:.0f} µs)")
+    tot2 = out["  control side total: step + automata + adopt"]["p999_us"]
+    print(f"budget target, sweeps in their own process: control side p99.9 <= {budget:.0f} µs: "
+          f"{'met' if tot2 <= budget else 'MISSED'} ({tot2:.0f} µs); same final modes: {split_modes == modes}")
     Path(a.json).parent.mkdir(parents=True, exist_ok=True)
     Path(a.json).write_text(json.dumps(out, indent=2))
 

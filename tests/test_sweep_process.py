@@ -1,0 +1,124 @@
+"""Issue 11's budget: sweeps processed off the control loop (asmpc/onboard/sweeps.py).
+
+The control side's manager never sweeps: it adopts the sensor side's snapshots. Whole missions
+flown that way (the snapshot pickled, as across a process boundary) must be the missions flown
+with one manager; the real child process must give the same snapshots, report a sweep that
+raises without raising, and stop cleanly."""
+
+from __future__ import annotations
+
+import math
+import pickle
+
+import numpy as np
+import pytest
+
+from tests.conftest import EXAMPLES
+
+
+def _split_sweep(monkeypatch):
+    """Patch ObstacleManager.sweep: a sensor-side twin takes the sweep, the manager itself only
+    adopts the twin's snapshot after a pickle round trip."""
+    from asmpc.online import obstacle_manager as om
+    from asmpc.onboard.sweeps import adopt, sweep_snapshot
+    original = om.ObstacleManager.sweep
+    twins = {}
+
+    def sweep(self, returns, pose, t):
+        twin = twins.get(id(self))
+        if twin is None:
+            twin = twins[id(self)] = om.ObstacleManager(self.config)
+        original(twin, returns, pose, t)
+        adopt(self, pickle.loads(pickle.dumps(sweep_snapshot(twin))))
+    monkeypatch.setattr(om.ObstacleManager, "sweep", sweep)
+    return twins
+
+
+def _fly(tables, cfg, name):
+    from asmpc.config import load_scenario_config
+    from asmpc.online import Controller
+    from asmpc.sim import run_mission
+    sc = load_scenario_config(EXAMPLES / f"{name}.toml")
+    res = run_mission(Controller(tables, budget_us=1e7), cfg.model, cfg.cost, sc)   # no budget cuts: exact replay
+    js = res.to_json_dict()
+    return res, js
+
+
+@pytest.mark.parametrize("name", ["fig6_12_e", "fig6_10_a", "no_passage"])
+def test_a_mission_with_the_sweeps_split_off_is_the_same_mission(default_build, default_config, monkeypatch, name):
+    from asmpc.online import load_tables
+    tables = load_tables(default_build.path)
+    one, js1 = _fly(tables, default_config, name)
+    twins = _split_sweep(monkeypatch)
+    two, js2 = _fly(tables, default_config, name)
+    assert twins, "the split path was not taken"
+    assert js1["final_mode"] == js2["final_mode"]
+    assert js1["transitions"] == js2["transitions"]
+    assert set(one.log) == set(two.log)
+    for k in one.log:                                      # every sample of the flown run
+        np.testing.assert_array_equal(np.asarray(one.log[k]), np.asarray(two.log[k]), err_msg=k)
+    assert one.steps == two.steps and js1["min_clearance_m"] == js2["min_clearance_m"]
+    assert one.hybrid["crossovers"] == two.hybrid["crossovers"] and one.hybrid["crossover_steps"] == two.hybrid["crossover_steps"]
+
+
+def _sweeps(n=12):
+    """A vehicle flying past two circles, and the sensor's sweeps of them."""
+    from asmpc.sim.range_sensor import RangeSensor, RangeSensorConfig
+    sensor = RangeSensor(RangeSensorConfig(aperture_deg=45.0, sweep_period_s=0.5, max_range_m=8.0, rays=91,
+                                           noise_std_m=0.02, dropout_p=0.05, seed=3))
+    circles = np.array([[5.0, -0.8, 0.7], [5.5, 1.6, 0.6]])
+    out = []
+    for k in range(n):
+        t = 0.5 * k
+        pose = (0.45 * k, 0.05 * math.sin(k), 0.02 * k)
+        out.append((sensor.sweep(pose, circles, t), pose, t))
+    return out
+
+
+def _config():
+    from asmpc.online.obstacle_manager import ManagerConfig
+    return ManagerConfig(T_rd_s=0.5, delta_s=2.0, safety_distance_m=0.3, margin_m=0.5, pad_m=0.26,
+                         aperture_rad=math.radians(45.0), rays=91, max_range_m=8.0)
+
+
+def test_the_child_process_gives_the_snapshots_of_a_local_manager():
+    from asmpc.online.obstacle_manager import ObstacleManager
+    from asmpc.onboard.sweeps import SweepProcess, adopt, sweep_snapshot
+    cfg = _config()
+    local, mirror = ObstacleManager(cfg), ObstacleManager(cfg)
+    with SweepProcess(cfg) as proc:
+        for returns, pose, t in _sweeps():
+            local.sweep(returns, pose, t)
+            assert proc.submit(returns, pose, t)
+            snap = proc.latest(timeout_s=30.0)
+            assert snap is not None and proc.last_t == t
+            adopt(mirror, snap)
+            # everything a sweep writes, the same (sensor-only map and memory aside)
+            assert pickle.dumps(sweep_snapshot(mirror)) == pickle.dumps(sweep_snapshot(local))
+            assert mirror.circles == local.circles
+            assert [p.tolist() for p in mirror.polylines] == [p.tolist() for p in local.polylines]
+            assert [c.point for c in mirror.candidates] == [c.point for c in local.candidates]
+            place = "read_contour" if t >= 1.5 else "no_obstacle_in_range"
+            assert mirror.context(t, place, pose[:2], (10.0, 0.0)) == local.context(t, place, pose[:2], (10.0, 0.0))
+            assert mirror.crossover_target(pose, (10.0, 0.0), lambda p: math.hypot(10 - p[0], p[1]), 1.0, t) == \
+                local.crossover_target(pose, (10.0, 0.0), lambda p: math.hypot(10 - p[0], p[1]), 1.0, t)
+        assert proc.errors == [] and len(proc.sweep_us) == 12 and proc.age_s() < 60.0
+        assert proc.latest() is None                       # nothing new: None, no wait
+    assert not proc.alive
+
+
+def test_a_sweep_that_raises_in_the_child_is_reported_and_the_child_goes_on():
+    from asmpc.onboard.sweeps import SweepProcess
+    sweeps = _sweeps(3)
+    with SweepProcess(_config()) as proc:
+        assert proc.submit(["not a return"], (0.0, 0.0, 0.0), 0.0)
+        assert proc.latest(timeout_s=30.0) is None         # the error, no snapshot
+        assert len(proc.errors) == 1 and proc.errors[0][0] == 0.0 and "Error" in proc.errors[0][1]
+        assert proc.age_s() == math.inf
+        returns, pose, t = sweeps[1]
+        assert proc.submit(returns, pose, t)
+        assert proc.latest(timeout_s=30.0) is not None     # still serving
+        assert proc.alive
+    assert not proc.alive
+    assert proc.submit(*sweeps[2]) is False                # gone: refused, not raised
+    assert proc.latest() is None
