@@ -151,3 +151,23 @@ def test_a_step_past_its_budget_is_never_ok(small_tables):
         d = ctl.step(s, TARGET, [(s[0] + 2.0, s[1], 0.5)])
         if d.elapsed_us > ctl.budget_us:
             assert d.status is not Status.OK
+
+
+def test_a_per_call_budget_only_shrinks_the_step_and_never_raises(small_tables):
+    """step(..., budget_us=) is the decision's time left after the caller's own work (issue 11:
+    the automata before the step); it can only lower the controller's budget."""
+    from asmpc.online import Controller
+    c = Controller(small_tables, budget_us=1e6)
+    s, t = (0.0, 0.0, 0.0), (6.0, 1.0, 0.0)
+    obs = [(3.0, 0.5, 0.6), (2.0, -1.5, 0.4)]
+    base = c.step(s, t, obs)
+    assert base.status.value == "ok"
+    for same in (None, float("nan"), 1e9, "not a number", object()):
+        d = c.step(s, t, obs, budget_us=same)
+        assert d.status.value == "ok" and d.index == base.index and d.value == base.value
+    for tiny, said in ((0.0, "budget 0 us"), (-5.0, "budget 0 us"), (1.0, "budget 1 us")):
+        d = c.step(s, t, obs, budget_us=tiny)
+        assert d.status.value == "budget_exceeded" and d.message.startswith(said)
+        assert "detours around 0 of 2 obstacles" in d.message      # work was cut, a decision still made
+        assert len(d.controls) and d.index >= 0
+    assert c.step(s, t, obs).index == base.index               # the next call has the full budget again

@@ -207,6 +207,7 @@ class Controller:
         self.chunk_size = int(tables.chunk_size if chunk_size is None else chunk_size)
         if not (self.budget_us > 0 and math.isfinite(self.budget_us)):
             raise ValueError(f"budget_us must be a positive number of microseconds, got {budget_us!r}")
+        self._call_budget_us = self.budget_us        # this step's budget (step(..., budget_us=))
         if self.chunk_size < 1:
             raise ValueError(f"chunk_size must be >= 1, got {chunk_size!r}")
         if not (self.obstacle_margin_m >= 0 and math.isfinite(self.obstacle_margin_m)):
@@ -807,7 +808,7 @@ class Controller:
 
     # ------------------------------------------------------------------ the step
     def step(self, state: PoseLike, target: PoseLike, obstacles: ObstaclesLike = (), current=None,
-             contours=None, formation=None) -> Decision:
+             contours=None, formation=None, budget_us: float | None = None) -> Decision:
         """One AS-MPC decision for the full ``state`` (n values: x, y, ψ and the model's body
         velocities) towards ``target`` = (x, y, ψ) [m, rad].
 
@@ -827,8 +828,21 @@ class Controller:
         every cloud point's J gains Σ weight · |p_end − (x, y)|², p_end its end position after Δ
         (drifted by the current). Parsed like obstacles (weight in the radius's place); bad ones
         give INVALID_FORMATION.
+
+        ``budget_us``: this call's budget [µs], at most the controller's ``budget_us`` (None, NaN
+        or more: the controller's; below 0: 0). A caller that spent part of a decision's time
+        before the step (the automata, a sweep's adoption: asmpc.sim.hybrid) passes what is left,
+        so the decision as a whole keeps the budget.
         """
         t0 = time.perf_counter_ns()
+        cb = self.budget_us
+        if budget_us is not None:
+            try:
+                b = float(budget_us)
+                cb = min(max(b, 0.0), cb) if b == b else cb
+            except (TypeError, ValueError):
+                pass
+        self._call_budget_us = cb
         try:
             if self._ras or self.observer is not None:
                 current = self._ras_prepare(state, current)
@@ -918,7 +932,7 @@ class Controller:
                 return self._fallback(Status.INSIDE_OBSTACLE, t0, full,
                                       f"the vehicle is inside obstacle {i} ({r - d:.3g} m from its edge)",
                                       escape_from=near)
-        budget_ns = self.budget_us * 1e3
+        budget_ns = self._call_budget_us * 1e3
         online = obs                               # obstacles known on line (not compiled into V)
         if detour_src is not None:                 # contours: one detour circle each, not their chains
             online, _ = local_obstacles(s, detour_src, self._reach + self.obstacle_margin_m + 1.0)
@@ -993,7 +1007,7 @@ class Controller:
                 if blocked.all():
                     if cut:
                         return self._least_bad(t0, s, full, clearance, Status.BUDGET_EXCEEDED,
-                                               f"budget {self.budget_us:g} us: {cut[0]}; every masked path "
+                                               f"budget {self._call_budget_us:g} us: {cut[0]}; every masked path "
                                                "enters an obstacle; flying the clearest")
                     return self._least_bad(t0, s, full, clearance)
         penalty = None
@@ -1047,10 +1061,10 @@ class Controller:
         drift = (cx * duration, cy * duration) if drifting else None
         pred = self._world(full, self._sample_at(best_i, k), drift)
         elapsed = (time.perf_counter_ns() - t0) / 1e3
-        if elapsed > self.budget_us and not cut:
+        if elapsed > self._call_budget_us and not cut:
             cut.append(f"step took {elapsed:.0f} us")
         status = Status.BUDGET_EXCEEDED if cut else (Status.MARGIN_RELAXED if relaxed else Status.OK)
-        msg = "; ".join(([f"budget {self.budget_us:g} us: " + ", ".join(cut)] if cut else []) +
+        msg = "; ".join(([f"budget {self._call_budget_us:g} us: " + ", ".join(cut)] if cut else []) +
                         ([f"clearance margin {margin} m relaxed to {kept:g} m: no path kept it"] if relaxed else []) +
                         ([f"enters the target after {duration:.2f} s"] if best_k is not None and best_k == k else []) +
                         ([_INSIDE] if inside_target else []) + ([notes] if notes else []) +
@@ -1089,9 +1103,9 @@ class Controller:
         pred = self._world(s, self._pred_list[i] if self._loaded != -1 else self._sample_at(i, k),
                            None if current is None else (current[0] * dur, current[1] * dur))
         elapsed = (time.perf_counter_ns() - t0) / 1e3
-        if elapsed > self.budget_us:
+        if elapsed > self._call_budget_us:
             return Decision(ctl, self._segment_s, pred, best_j, self._order_list[i], Status.BUDGET_EXCEEDED,
-                            elapsed, self._N, "; ".join([f"budget {self.budget_us:g} us: step took {elapsed:.0f} us"]
+                            elapsed, self._N, "; ".join([f"budget {self._call_budget_us:g} us: step took {elapsed:.0f} us"]
                                                         + ([notes] if notes else [])),
                             duration_s=dur)
         msg = _INSIDE if inside_target else ""
