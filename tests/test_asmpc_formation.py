@@ -133,3 +133,46 @@ def test_formation_compare_bad_scenario_exit_2(small_build, tmp_path, body, reas
     sc.write_text(body)
     p = _cli("--tables", str(small_build.path), "--scenario", str(sc))
     assert p.returncode == 2 and "--scenario" in p.stderr and reason in p.stderr, p.stderr
+
+
+@pytest.fixture(scope="module")
+def lauv_tables(tmp_path_factory):
+    """examples/lauv_pose.toml on a small grid (±24 m: the 8 s lead target is ~15 m ahead)."""
+    from asmpc.config import load_vehicle_config
+    from asmpc.offline import build_tables
+    from asmpc.online import load_tables
+    from tests.conftest import EXAMPLES, edit_toml
+    text = edit_toml((EXAMPLES / "lauv_pose.toml").read_text(), levels="[3, 5]", points="[25, 25, 12]",
+                     lower="[-24.0, -24.0, -3.141592653589793]", upper="[24.0, 24.0, 3.141592653589793]",
+                     reference_levels="[3, 7]")
+    d = tmp_path_factory.mktemp("lauv_formation")
+    (d / "lauv.toml").write_text(text)
+    return load_tables(build_tables(load_vehicle_config(d / "lauv.toml"), d / "lauv.h5").path)
+
+
+def test_two_lauvs_keep_their_formation_over_the_acoustic_channel(lauv_tables):
+    """LAUV formations (issue 13 item 5): the same loop on the LAUV's full state (x, y, ψ, u, r),
+    its steady-state limits checked, every decision a cloud decision, and the formation kept:
+    RMS formation error (FM / sqrt(duration)) under 15 % of the 10 m spacing, no collision."""
+    from asmpc.baselines.experiment import situation_comms
+    from asmpc.formation import LAUV_FORMATION, check_reference_feasible, lauv_scenario, run_asmpc_formation
+    sc = lauv_scenario(duration_s=60.0)
+    lim = check_reference_feasible(sc, lauv_tables)
+    assert 1.1 < lim["slot_speed_min_mps"] < lim["slot_speed_max_mps"] < 1.5
+    for situation, var in (("comms_on", 0.0), ("comms_on", 0.005), ("comms_off", 0.005)):
+        res = run_asmpc_formation(sc, situation_comms(situation), 0.0, var, 0, 0, tables=lauv_tables,
+                                  cfg=LAUV_FORMATION)
+        assert res["fallbacks"] == 0 and set(res["statuses"]) == {"ok"}, (situation, res["statuses"])
+        rms_fm = res["FM"] / math.sqrt(sc.duration_s)
+        rms_tm = res["TM"] / math.sqrt(sc.duration_s)
+        assert rms_fm < 1.5 and rms_tm < 1.5, (situation, var, rms_fm, rms_tm)
+        assert res["vehicle_collisions"] == 0 and res["min_separation_m"] > 5.0
+
+
+def test_a_reference_the_lauv_cannot_hold_is_refused(lauv_tables):
+    from asmpc.baselines.scenario import ScenarioError
+    from asmpc.formation import check_reference_feasible, compare_scenario, lauv_scenario
+    with pytest.raises(ScenarioError, match="minimum"):
+        check_reference_feasible(compare_scenario(), lauv_tables)          # 0.5 m/s: below the LAUV's 0.92
+    with pytest.raises(ScenarioError, match="lauv's steady-state 1.8.* m/s maximum"):
+        check_reference_feasible(lauv_scenario(amplitude_m=30.0, period_s=30.0, speed_mps=1.2), lauv_tables)

@@ -1,4 +1,4 @@
-"""AS-MPC formations (issue 13 items 5–6): N vehicles on one clock, each with its own
+"""AS-MPC formations (issue 13 items 5–6): N unicycles or LAUVs on one clock, each with its own
 :class:`asmpc.online.Controller` on shared tables, over the acoustic channel of :mod:`asmpc.comms`,
 measured with the metrics of :mod:`asmpc.baselines.metrics` beside the conventional MPC.
 
@@ -12,7 +12,7 @@ docs/formations.md, "AS-MPC formations", has the choices and the measured compar
 """
 
 from asmpc.formation.asmpc_formation import AsmpcFormationConfig, run_asmpc_formation, check_reference_feasible
-from asmpc.formation.compare import compare_scenario, formation_compare
+from asmpc.formation.compare import LAUV_FORMATION, compare_scenario, formation_compare, lauv_scenario
 
 __all__ = ["AsmpcFormationConfig", "run_asmpc_formation", "check_reference_feasible", "compare_scenario",
-           "formation_compare"]
+           "formation_compare", "lauv_scenario", "LAUV_FORMATION"]

@@ -96,17 +96,39 @@ class AsmpcFormationConfig:
 
 
 def _limits(tables):
+    """(min speed, max speed [m/s], max turn rate [rad/s]) a formation slot may ask of the
+    vehicle: the unicycle's own limits; for a dynamic model (the LAUV) those of its kinematic
+    reduction (steady states it can hold: asmpc.models.lauv ``kinematic_reduction``)."""
     p = dict(tables.model_parameters)
-    return float(p.get("min_speed_mps", 0.0)), float(p["max_speed_mps"]), float(p["max_turn_rate_radps"])
+    if tables.model_name == "unicycle":
+        return float(p.get("min_speed_mps", 0.0)), float(p["max_speed_mps"]), float(p["max_turn_rate_radps"])
+    from asmpc.models import make_model
+    k = make_model(tables.model_name, tables.model_parameters).kinematic_reduction()
+    return float(k.min_speed_mps), float(k.max_speed_mps), float(k.max_turn_rate_radps)
+
+
+def _axes(tables):
+    """(surge axis, yaw-rate axis) of the state, or (None, None) for the unicycle (pose only)."""
+    names = tuple(tables.state_names)
+    if tables.model_name == "unicycle":
+        return None, None
+    return names.index("u"), names.index("r")
 
 
 def check_reference_feasible(sc: FormationScenario, tables, slack: float = 0.9) -> dict:
     """Refuse (ScenarioError) a reference whose slots a unicycle of ``tables`` cannot follow:
     a slot speed above ``slack`` × the maximum speed (room to correct errors), below the minimum
     speed, or a slot turn rate above ``slack`` × the maximum. Returns the extremes found."""
-    if tables.model_name != "unicycle":
-        raise ScenarioError(f"tables: AS-MPC formations fly unicycles only for now (got model {tables.model_name!r})")
-    vmin, vmax, wmax = _limits(tables)
+    names = tuple(getattr(tables, "state_names", ()))
+    if tables.model_name != "unicycle" and not (names[:3] == ("x", "y", "psi") and "u" in names and "r" in names):
+        raise ScenarioError(f"tables: AS-MPC formations fly the unicycle and planar AUVs with a pose (x, y, psi) "
+                            f"and body velocities (u, r); model {tables.model_name!r} has state {names}")
+    try:
+        vmin, vmax, wmax = _limits(tables)
+    except Exception as e:
+        raise ScenarioError(f"tables: model {tables.model_name!r} gives no speed and turn-rate limits for a "
+                            f"formation ({type(e).__name__}: {e})") from None
+    kind = "unicycle's" if tables.model_name == "unicycle" else f"{tables.model_name}'s steady-state"
     t = np.linspace(0.0, sc.duration_s + tables.delta_s, 2001)
     r = sc.references(t)                                  # (n, nv, 2)
     v = np.gradient(r, t, axis=0)
@@ -118,14 +140,14 @@ def check_reference_feasible(sc: FormationScenario, tables, slack: float = 0.9) 
     for i, vid in enumerate(sc.ids):
         if speed[:, i].max() > slack * vmax:
             raise ScenarioError(f"reference: the slot of {vid!r} needs {speed[:, i].max():.3g} m/s, above "
-                                f"{slack:g} × the unicycle's {vmax:g} m/s maximum (lower speed_mps or amplitude_m, "
+                                f"{slack:g} × the {kind} {vmax:g} m/s maximum (lower speed_mps or amplitude_m, "
                                 f"or lengthen period_s)")
         if speed[:, i].min() < vmin:
             raise ScenarioError(f"reference: the slot of {vid!r} slows to {speed[:, i].min():.3g} m/s, below the "
-                                f"unicycle's {vmin:g} m/s minimum (it cannot stop)")
+                                f"{kind} {vmin:g} m/s minimum (it cannot stop)")
         if turn[:, i].max() > slack * wmax:
             raise ScenarioError(f"reference: the slot of {vid!r} turns at {turn[:, i].max():.3g} rad/s, above "
-                                f"{slack:g} × the unicycle's {wmax:g} rad/s maximum")
+                                f"{slack:g} × the {kind} {wmax:g} rad/s maximum")
     return out
 
 
@@ -167,6 +189,8 @@ def run_asmpc_formation(sc: FormationScenario, comms: CommsConfig, noise_mean: f
         if hasattr(c, "reset"):
             c.reset()
     plants = [Plant(model, None) for _ in range(nv)]
+    iu, ir = _axes(tables)                    # the LAUV's surge and yaw-rate axes (None: unicycle)
+    n_state = len(tables.state_names)
     ref0 = sc.references(0.0)
     if start_offsets is not None:
         ref0 = ref0 + np.asarray(start_offsets, float).reshape(nv, 2)
@@ -174,16 +198,29 @@ def run_asmpc_formation(sc: FormationScenario, comms: CommsConfig, noise_mean: f
     vmin, vmax, _ = _limits(tables)
     # the start: on the reference, its heading, at the slot's speed (the baseline starts at rest on it)
     rdot = (sc.references(1e-3) - sc.references(-1e-3)) / 2e-3
-    u_prev = np.zeros((nv, 2))
+    u_prev = np.zeros((nv, 2))                # the controls applied (unicycle: turn rate, speed)
     for v in range(nv):
         hv = math.atan2(rdot[v, 1], rdot[v, 0]) if np.linalg.norm(rdot[v]) > 1e-9 else float(psi0)
-        plants[v].reset(np.array([ref0[v, 0], ref0[v, 1], hv]))
-        u_prev[v] = (0.0, float(np.clip(np.linalg.norm(rdot[v]), vmin, vmax)))
+        sp = float(np.clip(np.linalg.norm(rdot[v]), vmin, vmax))
+        if iu is None:
+            plants[v].reset(np.array([ref0[v, 0], ref0[v, 1], hv]))
+            u_prev[v] = (0.0, sp)
+        else:                                 # a dynamic model: at the slot's speed, not turning
+            x0 = np.zeros(n_state)
+            x0[:3], x0[iu] = (ref0[v, 0], ref0[v, 1], hv), sp
+            plants[v].reset(x0)
+            u_prev[v] = np.asarray(tables.fallback_controls[0], float)[:2]
+
+    def rate_speed(v):
+        """What the packet says vehicle v is doing: (turn rate [rad/s], speed [m/s])."""
+        if iu is None:
+            return float(u_prev[v, 0]), float(u_prev[v, 1])
+        return float(plants[v].x[ir]), float(plants[v].x[iu])
     drift = np.zeros((nv, 2))
     kfs = [drift_filter(ref0[v], a, g, noise_var, sensor_var) for v in range(nv)]
     bufs = [ReceiverBuffer() for _ in range(nv)]
     # i's newest sample of j: (stamp, payload); the known initial state to begin with
-    held = [{j: (0.0, make_payload(ref0[j, 0], ref0[j, 1], plants[j].x[2], *u_prev[j], (0.0, 0.0)))
+    held = [{j: (0.0, make_payload(ref0[j, 0], ref0[j, 1], plants[j].x[2], *rate_speed(j), (0.0, 0.0)))
              for j in nbrs[i]} for i in range(nv)]
     plans = [None] * nv                       # (t0, controls (K', 2), segment_s, hold_s, end (2,) or None)
     next_k = [0] * nv
@@ -204,7 +241,7 @@ def run_asmpc_formation(sc: FormationScenario, comms: CommsConfig, noise_mean: f
             for i in range(nv):
                 pl = plans[i]
                 end, end_t = (pl[4], pl[0] + pl[3]) if pl is not None else (None, math.nan)
-                pay = make_payload(est[i, 0], est[i, 1], plants[i].x[2], *u_prev[i], kfs[i].x[2:], end, end_t)
+                pay = make_payload(est[i, 0], est[i, 1], plants[i].x[2], *rate_speed(i), kfs[i].x[2:], end, end_t)
                 for j in nbrs[i]:
                     chan.send(ids[i], ids[j], t, pay, STATE_BYTES,
                               float(np.linalg.norm(plants[i].x[:2] - plants[j].x[:2])), stamp_s=t)
@@ -238,7 +275,8 @@ def run_asmpc_formation(sc: FormationScenario, comms: CommsConfig, noise_mean: f
                 acc = acc + cfg.formation_weight * (pj - sc.offset(tD, i, j))
                 wsum += cfg.formation_weight
             attract = [(float(acc[0] / wsum), float(acc[1] / wsum), float(wsum))] if wsum > 0 else None
-            state = (float(est[i, 0]), float(est[i, 1]), float(plants[i].x[2]))
+            # the position estimated, heading (and the LAUV's body velocities) measured exactly
+            state = (float(est[i, 0]), float(est[i, 1])) + tuple(float(x) for x in plants[i].x[2:])
             target = (float(refL[i, 0]), float(refL[i, 1]), float(psiL))
             kw = {}
             if cfg.drift_as_current and not det:
@@ -274,9 +312,11 @@ def run_asmpc_formation(sc: FormationScenario, comms: CommsConfig, noise_mean: f
             u_now[v] = ctl[min(int((t - t0) / seg + 1e-9), len(ctl) - 1)]
             for lo, hi in zip(cuts[:-1], cuts[1:]):
                 p.step(ctl[min(int((lo - t0) / seg + 1e-9), len(ctl) - 1)], hi - lo)
-            vel_log[k, v] = u_now[v, 1] * np.array([math.cos(x0[2]), math.sin(x0[2])])
+            speed = u_now[v, 1] if iu is None else x0[iu]     # commanded (unicycle) / surge (AUV)
+            vel_log[k, v] = speed * np.array([math.cos(x0[2]), math.sin(x0[2])])
             disp_prev[v] = p.x[:2] - x0[:2]
-            p.x = p.x + np.array([g * drift[v, 0], g * drift[v, 1], 0.0])
+            p.x = p.x.copy()
+            p.x[:2] += (g * drift[v, 0], g * drift[v, 1])
             drift[v] = a * drift[v] + w[k, v, 2:]
         u_prev = u_now
         for v in range(nv):

@@ -27,6 +27,27 @@ FM_FACTOR = 2.0          # must show: AS-MPC's FM within 2× of the conventional
 SPEEDUP = 10.0           # ... at ≥ 10× lower per-step compute (p50)
 
 
+def lauv_scenario(**kw) -> FormationScenario:
+    """Two LAUVs side by side at the LAUV's scale: centre speed 1.3 m/s (the LAUV holds 0.92–1.83
+    m/s), a sinusoid of amplitude 10 m and period 120 s (slot turn rates ≤ 0.021 rad/s), slots
+    (0, ±5) m (10 m apart), 120 s; the Ch. 4 noise, sensor and clock otherwise. ``kw`` overrides."""
+    from asmpc.baselines.scenario import Vehicle
+    base = dict(vehicles=(Vehicle("auv1", (0.0, 5.0)), Vehicle("auv2", (0.0, -5.0))), speed_mps=1.3,
+                amplitude_m=10.0, period_s=120.0, duration_s=120.0)
+    base.update(kw)
+    return FormationScenario(**base)
+
+
+#: the AS-MPC formation knobs for the LAUV (docs/formations.md, "LAUV formations"): the unicycle's
+#: weights (5, 20 s/m²) and 4 s lead make the LAUV loop (its yaw lags ~45 s; a greedy pull on
+#: the end point after Δ = 3 s turns it too hard), so V leads more: a target 8 s further on and
+#: weights 2, 2; decided every 0.5 s; two LAUVs closer than 2 m collide. Chosen on seed 0,
+#: runs 0–1 among weights {(5, 20), (5, 5), (2, 8), (2, 2), (1, 1)}, lead {4, 8, 12} s, replan
+#: {0.5, 1} s, and checked on seed 1.
+LAUV_FORMATION = AsmpcFormationConfig(replan_s=0.5, lead_s=8.0, track_weight=2.0, formation_weight=2.0,
+                                      collision_m=2.0)
+
+
 def compare_scenario(**kw) -> FormationScenario:
     """The 2-vehicle side-by-side scenario of Table 4.2, slowed down to fit a unicycle's
     0.2–1.0 m/s (module doc); ``kw`` overrides fields."""
