@@ -394,7 +394,14 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
                     pass
             except OSError as e:
                 _fail(f"cannot write {path}: {e.strerror or e}")
-    res = run_mission(ctl, cfg.model, cfg.cost, sc, max_wall_s=max_wall_s)
+    set_ctls = None
+    if getattr(sc, "sensor", None) is not None and tables.place_tables:
+        from asmpc.sim.hybrid import mode_controllers
+        try:          # one controller per bound table set, built once, with this run's settings
+            set_ctls = mode_controllers(tables, lambda t: Controller(t, budget_us=budget_us, **mode_kw))
+        except (ValueError, MemoryError) as e:
+            _fail(f"{tables_path}: refused (the controller of a table set): {e}")
+    res = run_mission(ctl, cfg.model, cfg.cost, sc, max_wall_s=max_wall_s, controllers=set_ctls)
     import numpy as np
     out = res.to_json_dict()
     out["tables"] = {"path": str(tables_path), "sha256": tables.sha256, "config_matches": config_matches}

@@ -20,9 +20,10 @@ import itertools
 import json
 import math
 import os
+import re
 import stat
 import tomllib
-from dataclasses import MISSING, asdict, dataclass, fields
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -375,6 +376,10 @@ class VehicleConfig:
     terminal_weights: tuple = ()          # ½ Σ w_i e_i² at the end of a finite horizon
     backward: BackwardConfig | None = None
     depth: "DepthChannelConfig | None" = None   # [depth]: the decoupled vertical-plane channel
+    #: [modes.<name>]: table sets of the same vehicle (name -> VehicleConfig of the merged config)
+    modes: dict = field(default_factory=dict)
+    #: [hybrid] tables: supervisor place -> the name of the table set it flies (docs/hybrid.md)
+    place_tables: dict = field(default_factory=dict)
 
     @property
     def velocity_axes(self) -> tuple[int, ...]:
@@ -474,6 +479,8 @@ class VehicleConfig:
                         "replan_s": None if self.runtime.replan_s is None else float(self.runtime.replan_s)},
             # only when present, so the canonical hash of every config without it is unchanged
             **({"depth": self.depth.canonical()} if self.depth is not None else {}),
+            **({"modes": {k: _mode_canonical(m) for k, m in sorted(self.modes.items())}} if self.modes else {}),
+            **({"hybrid": {"tables": dict(sorted(self.place_tables.items()))}} if self.place_tables else {}),
             "backward": None if self.backward is None else {
                 "target": {k: (x if isinstance(x, str) else float(x)) for k, x in asdict(self.backward.target).items()},
                 "horizon_s": float(self.backward.horizon_s)},
@@ -921,9 +928,10 @@ def load_vehicle_config(path, text: str | None = None, runtime_mode: str | None 
 
 
 def _vehicle(r: _Reader, source: str, text: str, runtime_mode: str | None = None,
-             channel: str | None = None) -> VehicleConfig:
+             channel: str | None = None, mode_of: str | None = None) -> VehicleConfig:
     """A vehicle config from the table ``r`` (the file's root, or with ``channel`` = "depth" its
-    [depth] table: a decoupled channel with its own model and tables, :func:`_depth`)."""
+    [depth] table: a decoupled channel with its own model and tables, :func:`_depth`; with
+    ``mode_of`` = a set name, the main config merged with ``[modes.<name>]``, :func:`_modes`)."""
     data = r.data
     model = _model(r, channel)
     n = len(model.state_names)
@@ -1143,6 +1151,8 @@ def _vehicle(r: _Reader, source: str, text: str, runtime_mode: str | None = None
                                                           f"(the plant couples the planes through it); model "
                                                           f"{model.name!r} has no velocity axes")
         r.used.add("depth")                  # listed among the known tables of an unknown-key error
+    if channel is None and mode_of is None:
+        r.used.update(("modes", "hybrid"))   # read below, once the vehicle's own sections are checked
     r.check_unknown()
     cfg = VehicleConfig(source, text, model, levels, horizon, cost, target, value, cloud, runtime,
                         terminal, backward, depth)
@@ -1152,7 +1162,122 @@ def _vehicle(r: _Reader, source: str, text: str, runtime_mode: str | None = None
         raise v.error("max_iterations", max_it,
                       f">= {w.min_sweeps}: each sweep moves 'reachable' at most rate x value.dt_s along an axis, "
                       f"so {max_it} sweeps cannot reach the grid's far side; raise it or raise value.dt_s")
+    if channel is None and mode_of is None and ("modes" in data or "hybrid" in data):
+        modes = _modes(r, cfg, runtime_mode) if "modes" in data else {}
+        binding = _place_tables(r, modes)
+        cfg = VehicleConfig(**{**{f.name: getattr(cfg, f.name) for f in fields(cfg)}, "modes": modes,
+                               "place_tables": binding})
     return cfg
+
+
+#: the sections of the vehicle config a table set ``[modes.<name>]`` may override
+MODE_SECTIONS = ("model", "controls", "horizon", "cost", "target", "value", "cloud", "runtime")
+#: table-set names the artifact already uses (the default tables, the decoupled channels)
+RESERVED_SET_NAMES = ("main", "depth")
+
+
+def _merge(base: dict, over: dict) -> dict:
+    """``base`` with ``over``'s keys replacing its own, sub-tables merged key by key."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(base[k], v) if isinstance(v, dict) and isinstance(base.get(k), dict) else v
+    return out
+
+
+def _mode_canonical(m: "VehicleConfig") -> dict:
+    c = m.canonical()
+    for k in ("canonical_version", "backward"):
+        c.pop(k, None)
+    return c
+
+
+def _modes(r: _Reader, main: "VehicleConfig", runtime_mode: str | None) -> dict:
+    """[modes.<name>]: table sets of the same vehicle. Each is the main config with the set's
+    sections merged over it (key by key), read and checked as a vehicle config whose keys are
+    named ``modes.<name>.<section>.<key>``; a set flies the vehicle's model (same name, so the
+    same states and controls; only ``model.parameters`` may change, within the vehicle's
+    control bounds), keeps the vehicle's ``value.state`` and runtime mode, and has no
+    finite horizon."""
+    from asmpc.artifacts_schema.layout import TABLE_NAME
+    mr = r.table("modes")
+    out = {}
+    for name in mr.data:
+        mr.used.add(name)
+        key = f"modes.{name}"
+        raw = mr.data[name]
+        if not isinstance(name, str) or not TABLE_NAME.fullmatch(name) or name in RESERVED_SET_NAMES or \
+                re.search(r"_t\d+of\d+$", name):
+            raise ConfigError(r.source, key, f"[{key}]", "a table-set name of letters, digits and '_' (at most 64), "
+                              f"not {' or '.join(map(repr, RESERVED_SET_NAMES))} and not ending in _t<j>of<N> "
+                              "(the names of intermediate clouds)")
+        if not isinstance(raw, dict):
+            raise ConfigError(r.source, key, raw, "a table [" + key + "] of section overrides")
+        if not raw:
+            raise ConfigError(r.source, key, raw, "at least one section to override (" + ", ".join(MODE_SECTIONS) +
+                              "): an empty set would be the main tables again")
+        for sec, v in raw.items():
+            if sec not in MODE_SECTIONS:
+                close = _did_you_mean(str(sec), MODE_SECTIONS)
+                raise ConfigError(r.source, f"{key}.{sec}", v, "a section a table set may override (" +
+                                  ", ".join(MODE_SECTIONS) + ")" + (f"; did you mean {close!r}?" if close else ""))
+            if not isinstance(v, dict):
+                raise ConfigError(r.source, f"{key}.{sec}", v, f"a table [{key}.{sec}]")
+        mm = raw.get("model", {})
+        if "name" in mm and mm["name"] != main.model.name:
+            raise ConfigError(r.source, f"{key}.model.name", mm["name"],
+                              f"{main.model.name!r}, the vehicle's model: a table set flies the same vehicle "
+                              f"(same states and controls); only [{key}.model.parameters] may change")
+        rt = raw.get("runtime", {})
+        for k in ("mode", "ras"):
+            if k in rt:
+                raise ConfigError(r.source, f"{key}.runtime.{k}", rt[k],
+                                  "no runtime mode in a table set: every set flies in the run's mode "
+                                  "(runtime.mode of the vehicle, or asmpc-run --mode)")
+        base = {k: v for k, v in r.data.items() if k not in ("modes", "hybrid", "depth", "backward")}
+        merged = _merge(base, raw)
+        sub = _vehicle(_Reader(merged, r.source, key + "."), r.source, main.text, runtime_mode, mode_of=name)
+        lo, hi = (np.asarray(b, float) for b in main.model.control_bounds())
+        slo, shi = (np.asarray(b, float) for b in sub.model.control_bounds())
+        if np.any(slo < lo - 1e-12) or np.any(shi > hi + 1e-12):
+            raise ConfigError(r.source, f"{key}.model.parameters", mm.get("parameters", {}),
+                              f"control bounds within the vehicle's {lo.tolist()} .. {hi.tolist()} (a table set "
+                              f"may restrict the vehicle, never extend it; the set's are {slo.tolist()} .. "
+                              f"{shi.tolist()})")
+        if sub.value.state != main.value.state:
+            raise ConfigError(r.source, f"{key}.value.state", sub.value.state,
+                              f"{main.value.state!r}, the vehicle's: every table set's V is over the same state "
+                              "axes (the controllers of the modes are swapped on line)")
+        if sub.value.horizon_s is not None:
+            raise ConfigError(r.source, f"{key}.value.horizon_s", sub.value.horizon_s,
+                              "no finite horizon in a table set (not built for table sets)")
+        out[name] = sub
+    return out
+
+
+def _place_tables(r: _Reader, modes: dict) -> dict:
+    """[hybrid] tables = { <supervisor place> = "<set>" }: the table set each place flies."""
+    from asmpc.online.automata import supervisor as sup
+    h = r.table("hybrid", required=False)
+    raw = h.get("tables", {})
+    if not isinstance(raw, dict):
+        raise h.error("tables", raw, "a table { <place> = \"<table set>\" }")
+    places = [p.name for p in sup.PLACES if not p.final]
+    out = {}
+    for place, name in raw.items():
+        if place not in places:
+            close = _did_you_mean(str(place), places)
+            raise ConfigError(r.source, f"hybrid.tables.{place}", name,
+                              "a place of the system supervisor (" + ", ".join(places) + ")" +
+                              (f"; did you mean {close!r}?" if close else ""))
+        if name == "main":
+            continue                       # the default tables, spelt out
+        if not isinstance(name, str) or name not in modes:
+            have = ", ".join(map(repr, sorted(modes))) or "none: declare one with [modes.<name>]"
+            raise ConfigError(r.source, f"hybrid.tables.{place}", name,
+                              f"'main' or a table set of [modes] ({have})")
+        out[place] = name
+    h.check_unknown()
+    return out
 
 
 @dataclass(frozen=True)
@@ -1655,6 +1780,9 @@ def _sensor(r: "_Reader") -> dict:
            float(t.number("safety_distance_m", low=0, high=MAX_WORLD_M, unit="m")),
            "link_m": None if t.get("link_m", None) is None else
            float(t.number("link_m", low=0, low_open=True, high=MAX_WORLD_M, unit="m")),
-           "contour_resolution_m": float(t.number("contour_resolution_m", 0.1, low=0.001, high=100.0, unit="m"))}
+           "contour_resolution_m": float(t.number("contour_resolution_m", 0.1, low=0.001, high=100.0, unit="m")),
+           # where sweeps are processed: in the control loop, or in a child process as on board
+           # (asmpc/onboard/sweeps.py; the decision's budget then excludes them)
+           "sweeps": str(t.string("sweeps", "inline", choices=("inline", "process")))}
     t.check_unknown()
     return out

@@ -10,11 +10,18 @@ other attribute in the file. The root ``manifest_json`` names the tables:
     {"clouds": {"main": {"slices": P, "slice_axes": [3, 4], "time_s": Δ}},
      "values": {"main": {"state_axes": [0, 1, 2], "shape": [81, 81, 48]}},
      "default": {"cloud": "main", "value": "main"},
-     "channels": {"depth": {"cloud": "depth", "value": "depth"}}}      # optional
+     "channels": {"depth": {"cloud": "depth", "value": "depth"}},      # optional
+     "modes": {"careful": {"cloud": "careful", "value": "careful"}},   # optional
+     "place_tables": {"collision_avoidance": "careful"}}               # optional
 
 A channel (optional, e.g. the depth channel) is a decoupled mode with its own model: its
 group /channels/<name> holds the model's description and runtime settings
 (``CHANNEL_ATTRIBUTES``); its cloud and value table are read with that model.
+
+A table set (optional, a ``[modes.<name>]`` of the vehicle config) is another cloud and value
+table of the vehicle's own model with its own Ω_ε, fallback and runtime settings: its group
+/modes/<name> holds ``MODE_ATTRIBUTES`` and the datasets ``MODE_DATASETS``; ``place_tables``
+binds places of the system supervisor to sets (docs/hybrid.md, "Places binding tables").
 
 Groups may hold more than listed here (later schema minors add, never remove); readers
 ignore attributes they do not know. Table names are ``[A-Za-z0-9_]{1,64}``.
@@ -151,8 +158,28 @@ CHANNEL_ATTRIBUTES = {
 }
 
 
+#: required attributes of every table set /modes/<name> (schema 2 minor addition)
+MODE_ATTRIBUTES = {
+    "cloud": "name of the set's cloud", "value": "name of the set's value table",
+    "parameters_json": "the set's model parameters as JSON (the vehicle's model, e.g. with a lower speed limit)",
+    "budget_us": "per-step time budget [µs]", "chunk_size": "cloud points evaluated between budget checks",
+    "obstacle_margin_m": "clearance kept from on-line obstacles [m]", "replan_s": "decide every replan_s [s]",
+}
+
+#: datasets of every table set /modes/<name>/ (K = the set's cloud's segments)
+MODE_DATASETS = {
+    "levels": ("float", "(Nu, m)", "control units", "the set's Ω_ε"),
+    "fallback_controls": ("float", "(K, m)", "control units", "control sequence of the set's fallback decision"),
+    "fallback_point": ("float", "(n,)", "state units, body frame", "end state of the set's fallback sequence"),
+}
+
+
 def channel_group(name: str) -> str:
     return f"/channels/{name}"
+
+
+def mode_group(name: str) -> str:
+    return f"/modes/{name}"
 
 
 def cloud_group(name: str) -> str:
@@ -172,6 +199,8 @@ def dataset_units(path: str) -> str:
         return {**CLOUD_DATASETS, **CLOUD_OPTIONAL_DATASETS}.get(parts[2], ("", "", "", ""))[2]
     if len(parts) == 3 and parts[0] == "values":
         return {**VALUE_DATASETS, **VALUE_OPTIONAL_DATASETS}.get(parts[2], ("", "", "", ""))[2]
+    if len(parts) == 3 and parts[0] == "modes":
+        return MODE_DATASETS.get(parts[2], ("", "", "", ""))[2]
     return ""
 
 
@@ -247,6 +276,29 @@ def parse_manifest(raw) -> dict:
             raise LayoutProblem("manifest", f"/@manifest_json: channel {name!r} shares a table with the default "
                                             "tables or another channel")
         claimed |= {entry["cloud"], entry["value"]}
+    modes = man.get("modes", {})
+    if not isinstance(modes, dict):
+        raise LayoutProblem("manifest", "/@manifest_json: 'modes' is not an object of named table sets")
+    for name, entry in modes.items():
+        if not TABLE_NAME.fullmatch(name) or name in ch:
+            raise LayoutProblem("manifest", f"/@manifest_json: table-set name {name!r} is not [A-Za-z0-9_]{{1,64}} "
+                                            "or is a channel's")
+        if (not isinstance(entry, dict) or entry.get("cloud") not in man["clouds"]
+                or entry.get("value") not in man["values"]):
+            raise LayoutProblem("manifest", f"/@manifest_json: table set {name!r} ({entry!r}) does not name a cloud "
+                                            "and a value table of the manifest")
+        if entry["cloud"] in claimed or entry["value"] in claimed:
+            raise LayoutProblem("manifest", f"/@manifest_json: table set {name!r} shares a table with the default "
+                                            "tables, a channel or another set")
+        claimed |= {entry["cloud"], entry["value"]}
+    binding = man.get("place_tables", {})
+    if not isinstance(binding, dict) or not all(isinstance(k, str) for k in binding):
+        raise LayoutProblem("manifest", "/@manifest_json: 'place_tables' is not an object {place: table set}")
+    for place, name in binding.items():
+        if name not in modes:
+            raise LayoutProblem("manifest", f"/@manifest_json: place_tables binds place {place!r} to table set "
+                                            f"{name!r}, which the artifact does not hold (its sets: "
+                                            f"{sorted(modes) or 'none'})")
     return man
 
 
@@ -265,6 +317,8 @@ def required_datasets(manifest: dict) -> list[str]:
         out += [f"{cloud_group(c)}/{k}" for k in CLOUD_DATASETS]
     for v in manifest["values"]:
         out += [f"{value_group(v)}/{k}" for k in VALUE_DATASETS]
+    for s in manifest.get("modes", {}):
+        out += [f"{mode_group(s)}/{k}" for k in MODE_DATASETS]
     return out
 
 
@@ -277,16 +331,19 @@ def required_attributes(manifest: dict) -> dict:
         out[value_group(v)] = list(VALUE_ATTRIBUTES)
     for c in manifest.get("channels", {}):
         out[channel_group(c)] = list(CHANNEL_ATTRIBUTES)
+    for s in manifest.get("modes", {}):
+        out[mode_group(s)] = list(MODE_ATTRIBUTES)
     return out
 
 
 def check_tree(manifest: dict, groups, datasets) -> None:
-    """Only the manifest's tables live under /clouds and /values (a table not in the manifest
-    would be one nobody checks); raises :class:`LayoutProblem` (check ``manifest``)."""
-    for kind in ("clouds", "values"):
+    """Only the manifest's tables live under /clouds, /values and /modes (a table not in the
+    manifest would be one nobody checks); raises :class:`LayoutProblem` (check ``manifest``)."""
+    for kind in ("clouds", "values", "modes"):
+        names = manifest.get(kind, {})
         for g in list(groups) + list(datasets):
             parts = g.strip("/").split("/")
-            if parts[0] == kind and len(parts) >= 2 and parts[1] not in manifest[kind]:
+            if parts[0] == kind and len(parts) >= 2 and parts[1] not in names:
                 raise LayoutProblem("manifest", f"{g} belongs to no {kind[:-1]} of /@manifest_json")
             if parts[0] == kind and len(parts) == 1 and g in datasets:
                 raise LayoutProblem("manifest", f"{g} is a dataset; /{kind} holds named tables")
@@ -433,6 +490,13 @@ def check_shapes(attrs: dict, shapes: dict, manifest: dict | None = None) -> Non
         if len(per_axis) != m or math.prod(per_axis) != lv[0]:
             raise LayoutProblem("shape", f"/controls/levels has {lv[0]} rows; /controls@levels_per_axis "
                                          f"{per_axis} gives {math.prod(per_axis)}")
+    for s_, entry in man.get("modes", {}).items():
+        g = mode_group(s_)
+        _want(shapes, f"{g}/fallback_controls", (segments[entry["cloud"]], m), "fallback")
+        _want(shapes, f"{g}/fallback_point", (n,), "fallback")
+        lv_s = shapes[f"{g}/levels"]
+        if len(lv_s) != 2 or lv_s[0] < 1 or lv_s[1] != m:
+            raise LayoutProblem("shape", f"{g}/levels has shape {tuple(lv_s)}, expected (Nu >= 1, {m})")
     if "/backward/time_to_reach" in shapes and tuple(shapes["/backward/time_to_reach"]) != grids[rt["value"]]:
         raise LayoutProblem("shape", f"/backward/time_to_reach has shape {tuple(shapes['/backward/time_to_reach'])}, "
                                      f"expected the grid {grids[rt['value']]} of value table {rt['value']!r}")

@@ -28,9 +28,12 @@ def _setup(config_path, tables_path, campaign_path, controller_kwargs):
         from asmpc.online import Controller, load_tables
         cfg = load_vehicle_config(config_path)
         ctl = Controller(load_tables(tables_path), **controller_kwargs)
+        from asmpc.sim.hybrid import mode_controllers
+        # the controllers of the table sets the tables' places bind, built once per worker
+        sets = mode_controllers(ctl.tables, lambda t: Controller(t, **controller_kwargs))
         camp = load_campaign(campaign_path, len(cfg.model.state_names))
         _CACHE.clear()
-        _CACHE[key] = (cfg, ctl, camp)
+        _CACHE[key] = (cfg, ctl, camp, sets)
     return _CACHE[key]
 
 
@@ -52,10 +55,10 @@ def fly_run(config_path, tables_path, campaign_path, seed: int, index: int, cont
     is statused, never raised). ``max_wall_s``: the per-run wall-clock guard."""
     from asmpc.campaign.generate import make_run
     from asmpc.sim import run_mission
-    cfg, ctl, camp = _setup(config_path, tables_path, campaign_path, controller_kwargs or {})
+    cfg, ctl, camp, sets = _setup(config_path, tables_path, campaign_path, controller_kwargs or {})
     info: dict = {}
     sc, kind = make_run(camp, seed, index, ctl.obstacle_margin_m, info)
-    res = run_mission(ctl, cfg.model, cfg.cost, sc, max_wall_s=max_wall_s)
+    res = run_mission(ctl, cfg.model, cfg.cost, sc, max_wall_s=max_wall_s, controllers=sets)
     one_leg = len(getattr(sc, "waypoints", ()) or ()) <= 1
     out = result_dict(index, kind, sc, res, dubins_time_s(cfg.model, sc.start, sc.target) if one_leg else None)
     out.setdefault("mode", getattr(ctl, "mode", "as"))

@@ -22,7 +22,7 @@ import numpy as np
 
 from asmpc.artifacts_schema.io import ArtifactError, read_artifact
 from asmpc.artifacts_schema.layout import (CHANNEL_ATTRIBUTES, LayoutProblem, channel_group, channel_tables, cloud_group,
-                                           parse_manifest, slice_grid, value_group)
+                                           mode_group, parse_manifest, slice_grid, value_group)
 from asmpc.models import make_model
 from asmpc.numerics.grid import GridSpec
 
@@ -170,6 +170,18 @@ class Tables:
     signed_by: str | None = None          # key id (hex) of the trusted key that signed the file
     lazy: bool = False                    # tables other than the default pair are checked on first access
     channels: Mapping = field(default_factory=dict, repr=False)   # name -> ChannelTables (e.g. "depth")
+    #: table sets of the vehicle ([modes.<name>]): name -> a Tables whose default cloud and value
+    #: table, Ω_ε, fallback and runtime settings are the set's (everything else is shared)
+    modes: Mapping = field(default_factory=dict, repr=False)
+    #: supervisor place -> the table set it flies ([hybrid] tables; places not named fly these tables)
+    place_tables: Mapping = field(default_factory=dict)
+    #: the name of the table set these tables are (None: the artifact's default tables)
+    table_set: str | None = None
+
+    def for_place(self, place: str | None) -> "Tables":
+        """The tables place ``place`` flies: its bound set, else these."""
+        name = self.place_tables.get(place) if place is not None else None
+        return self if name is None else self.modes[name]
 
     # --- the default tables -------------------------------------------------------------------
     @property
@@ -451,6 +463,59 @@ def _channel(path, a, name, entry, make_readers) -> ChannelTables:
                          control_upper=hi)
 
 
+def _mode_set(path, d, a, name, entry, base: Tables, lo, hi) -> Tables:
+    """Table set ``name`` of the manifest as a :class:`Tables` of the vehicle's model: its cloud,
+    value table, Ω_ε, fallback and runtime settings from /modes/<name>, checked."""
+    g = mode_group(name)
+    at = a[g]
+    if at.get("cloud") != entry["cloud"] or at.get("value") != entry["value"]:
+        raise ArtifactError(path, "manifest", f"{g}@cloud/@value {at.get('cloud')!r}/{at.get('value')!r} disagree "
+                                              f"with the manifest's table set {entry!r}")
+    params = _json(path, g, at, "parameters_json")
+    try:
+        lo_s, hi_s = (np.asarray(b, dtype=np.float64) for b in make_model(base.model_name, params).control_bounds())
+    except Exception as e:  # noqa: BLE001
+        raise ArtifactError(path, "model", f"{g}@parameters_json {params!r}: not parameters of model "
+                                           f"{base.model_name!r}: {e}") from None
+    if lo_s.shape != lo.shape or np.any(lo_s < lo - 1e-12) or np.any(hi_s > hi + 1e-12):
+        raise ArtifactError(path, "model", f"{g}@parameters_json: the set's control bounds {lo_s.tolist()} .. "
+                                           f"{hi_s.tolist()} are not within the vehicle's {lo.tolist()} .. {hi.tolist()}")
+    cloud, value = base.clouds[entry["cloud"]], base.values[entry["value"]]
+    if tuple(value.state_axes) != tuple(base.value.state_axes):
+        raise ArtifactError(path, "grid", f"{value_group(entry['value'])}@state_axes {list(value.state_axes)}: a table "
+                                          f"set's V is over the default's state axes {list(base.value.state_axes)}")
+    _within(path, "bounds", f"{cloud_group(entry['cloud'])}/controls", cloud.controls, lo_s, hi_s)
+    levels = np.asarray(d[f"{g}/levels"], dtype=np.float64)
+    fb_ctl = np.asarray(d[f"{g}/fallback_controls"], dtype=np.float64)
+    fb_pt = np.asarray(d[f"{g}/fallback_point"], dtype=np.float64)
+    n, m = len(base.state_names), len(base.control_names)
+    if fb_ctl.shape != (cloud.segments, m) or fb_pt.shape != (n,) or levels.ndim != 2 or levels.shape[1] != m:
+        raise ArtifactError(path, "fallback", f"{g}: fallback controls {fb_ctl.shape} / point {fb_pt.shape} / levels "
+                                              f"{levels.shape}; expected ({cloud.segments}, {m}) / ({n},) / (Nu, {m})")
+    for k, arr in (("levels", levels), ("fallback_controls", fb_ctl), ("fallback_point", fb_pt)):
+        _finite(path, "finite" if k == "levels" else "fallback", f"{g}/{k}", arr)
+    _within(path, "bounds", f"{g}/levels", levels, lo_s, hi_s)
+    _within(path, "fallback", f"{g}/fallback_controls", fb_ctl, lo_s, hi_s)
+    budget_us = _number(path, g, at, "budget_us", positive=True)
+    chunk_size = _number(path, g, at, "chunk_size", positive=True, integer=True)
+    margin = _number(path, g, at, "obstacle_margin_m", nonneg=True)
+    replan = _number(path, g, at, "replan_s", positive=True)
+    step = cloud.delta_s / (cloud.paths.shape[2] - 1)
+    k = replan / step
+    if not (step - 1e-12 <= replan <= cloud.delta_s + 1e-9) or abs(k - round(k)) > 1e-6:
+        raise ArtifactError(path, "attributes", f"{g}@replan_s {replan!r}: expected a multiple of the path sample "
+                                                f"time {step:.6g} s, at most Δ = {cloud.delta_s} s")
+    for arr in (levels, fb_ctl, fb_pt):
+        arr.setflags(write=False)
+    attrs = dict(base.attrs)
+    attrs["/cloud"], attrs["/value"] = a[cloud_group(entry["cloud"])], a[value_group(entry["value"])]
+    return dataclasses.replace(base, model_parameters=params, cloud_name=entry["cloud"], value_name=entry["value"],
+                               control_levels=levels, fallback_controls=fb_ctl, fallback_point=fb_pt,
+                               budget_us=float(budget_us), chunk_size=int(chunk_size), obstacle_margin_m=float(margin),
+                               replan_s=float(replan), compiled_obstacles=value.compiled_obstacles, attrs=attrs,
+                               modes={}, place_tables={}, table_set=name)
+
+
 def _tables(path, art, lazy=False) -> Tables:
     d, a = art.datasets, art.attrs
     model, rt = a["/model"], a["/runtime"]
@@ -602,7 +667,7 @@ def _tables(path, art, lazy=False) -> Tables:
         arr.setflags(write=False)
     attrs = dict(a)
     attrs["/cloud"], attrs["/value"] = a[cloud_group(cname)], a[value_group(vname)]    # schema-1 aliases
-    return Tables(path=str(path), sha256=art.sha256, model_name=model["name"],
+    base = Tables(path=str(path), sha256=art.sha256, model_name=model["name"],
                   model_parameters=params, state_names=state_names, control_names=control_names, invariance=inv,
                   symmetry=symmetry, clouds=clouds, values=values, cloud_name=cname, value_name=vname,
                   manifest=manifest, control_levels=levels, fallback_controls=fb_ctl, fallback_point=fb_pt,
@@ -610,3 +675,7 @@ def _tables(path, art, lazy=False) -> Tables:
                   backward=backward, compiled_obstacles=default_value.compiled_obstacles,
                   obstacle_margin_m=float(margin), replan_s=float(replan), signed_by=art.signed_by, lazy=lazy,
                   channels=channels)
+    if not manifest.get("modes"):
+        return base
+    modes = {name: _mode_set(path, d, a, name, entry, base, lo, hi) for name, entry in manifest["modes"].items()}
+    return dataclasses.replace(base, modes=modes, place_tables=dict(manifest.get("place_tables", {})))

@@ -84,7 +84,17 @@ def artifact_summary(tables) -> dict:
         "compiled_obstacles": [list(o) for o in tables.compiled_obstacles],
         "method": va.get("method"),
         "channels": {name: _channel_summary(tables, ch) for name, ch in (getattr(tables, "channels", None) or {}).items()},
+        "modes": {name: _mode_summary(tables, name, t) for name, t in (getattr(tables, "modes", None) or {}).items()},
     }
+
+
+def _mode_summary(tables, name, t) -> dict:
+    """A table set ([modes.<name>]): its tables, Ω_ε, model parameters, the places it flies."""
+    lv = tables.attrs.get(f"/modes/{name}", {}).get("levels_per_axis")
+    return {"cloud": t.cloud_name, "value": t.value_name, "parameters": t.model_parameters,
+            "levels": None if lv is None else [int(x) for x in lv], "points": int(t.cloud.points.shape[1]),
+            "budget_us": t.budget_us, "replan_s": t.replan_s, "obstacle_margin_m": t.obstacle_margin_m,
+            "places": sorted(p for p, n in (getattr(tables, "place_tables", None) or {}).items() if n == name)}
 
 
 def _channel_summary(tables, ch) -> dict:
@@ -151,6 +161,10 @@ def format_summary(s: dict) -> str:
                      f"{cv['iterations']} sweeps ({'converged' if cv['converged'] else 'NOT converged'}); limits "
                      + ", ".join(f"{k} {v:g}" for k, v in lim.items())
                      + f"; replan {ch['runtime']['replan_s']} s, budget {ch['runtime']['budget_us']:.0f} µs")
+    for name, ms in (s.get("modes") or {}).items():
+        lines.append(f"  table set {name} cloud {ms['cloud']} ({ms['points']} points), value {ms['value']}, "
+                     f"Ω_ε {ms['levels']}, parameters {json.dumps(ms['parameters'])}; flown in "
+                     + (", ".join(ms["places"]) or "no place"))
     if s["finite_horizon"]:
         lines.append(f"  V_T           {s['finite_horizon']['tables']} tables, time to go "
                      f"{s['finite_horizon']['times_s']} s (the runtime steps on V_(T-Δ))")

@@ -189,8 +189,13 @@ class Agent:
     """One vehicle: a plant, a controller and its mission (waypoints, obstacles, noise,
     current estimate)."""
 
-    def __init__(self, name, controller, plant: Plant, scenario, *, pose_axes=(0, 1, 2), nominal_speed_mps=None):
+    def __init__(self, name, controller, plant: Plant, scenario, *, pose_axes=(0, 1, 2), nominal_speed_mps=None,
+                 controllers=None):
         self.name, self.controller, self.plant, self.sc = name, controller, plant, scenario
+        # the table sets' controllers (asmpc/sim/hybrid.py): the hybrid run flies the one its
+        # supervisor place binds; ``default_controller`` flies everywhere else
+        self.default_controller = controller
+        self.controllers = dict(controllers or {})
         self.ix, self.iy, self.ipsi = pose_axes[:3]
         self.inbox: list = []
         self.waypoints = resolve_waypoints(scenario)
@@ -247,13 +252,17 @@ class Agent:
         self.pred_legs: list = []
         self.gammas: list = []
         self.hybrid = None
+        self._use_controller(self.default_controller)
         if self.use_hybrid:
             from asmpc.sim.hybrid import HybridRun
             self.hybrid = HybridRun(self.sensor_cfg, delta_s=float(self.controller.tables.delta_s),
                                     margin_m=float(getattr(self.controller, "obstacle_margin_m", 0.5)),
                                     time_limit_s=float(sc.time_limit_s),
                                     cost_per_m=float(getattr(self.controller, "cost_per_m", 1.0) or 1.0),
-                                    area=getattr(sc, "area", None))
+                                    area=getattr(sc, "area", None),
+                                    place_tables=getattr(getattr(self.controller, "tables", None), "place_tables",
+                                                         None) if self.controllers else None,
+                                    controllers=self.controllers)
         elif self.sensor_cfg is not None:
             from asmpc.sim.hybrid import HYBRID_KEYS
             from asmpc.sim.range_sensor import ContourMap, RangeSensor, RangeSensorConfig
@@ -262,9 +271,10 @@ class Agent:
             self.contours = ContourMap()
             self.sensed, self.sweeps = [], 0
         self.ras_left, self.ras_plan, self.ras_k, self.ras_remaining, self.corrections = 0, None, -1, 0.0, 0
-        reset = getattr(self.controller, "reset", None)
-        if reset is not None:            # a controller reused across missions forgets the last one
-            reset()
+        for c in [self.default_controller, *self.controllers.values()]:
+            reset = getattr(c, "reset", None)
+            if reset is not None:        # a controller reused across missions forgets the last one
+                reset()
         self._compiled()
         x = p.x
         c0 = field.at(float(x[self.ix]), float(x[self.iy]))
@@ -286,7 +296,7 @@ class Agent:
     def _leg_start_value(self):
         if self.k < len(self.waypoints):
             w = self.waypoints[self.k]
-            self.pred_legs.append(float(self.controller.value(self.plant.x, (w[0], w[1], w[2]))))
+            self.pred_legs.append(float(self.default_controller.value(self.plant.x, (w[0], w[1], w[2]))))
 
     def _errors(self, k):
         w = self.waypoints[k]
@@ -320,6 +330,16 @@ class Agent:
             if self.depth is not None:
                 self.depth.new_leg()     # the depth channel too (its target changed)
         return hit
+
+    def _use_controller(self, ctl) -> None:
+        """Fly ``ctl`` from now on (a table set's controller, or the default one)."""
+        if ctl is self.controller and hasattr(self, "_ctl_ready"):
+            return
+        self._ctl_ready = True
+        self.controller = ctl
+        self.range_m = getattr(ctl, "position_range_m", None)
+        self.carrot_m = getattr(ctl, "carrot_m", self.range_m)
+        self.ras_left = 0                # a RAS plan belongs to the controller that made it
 
     @property
     def active(self) -> bool:
@@ -384,7 +404,6 @@ class Agent:
         the target (the mission's, or the crossover point in Collision Avoidance) and the
         fitted circles."""
         pose = (float(x[self.ix]), float(x[self.iy]), float(x[self.ipsi]))
-        ctl = self.controller
         m = self.hybrid.manager
         self.hybrid.sense(self.t, pose, self.obstacles)      # a sweep due now comes first
         known = list(m.circles) + [(float(px), float(py), 0.0) for p in m.polylines for px, py in p]
@@ -395,8 +414,10 @@ class Agent:
         def value_at(px, py, psi):
             s = np.array(sample, float)
             s[self.ix], s[self.iy], s[self.ipsi] = px, py, psi
-            return ctl.value(s, goal)
+            # V of the tables the place flies (the automata ticked before the crossover choice)
+            return self.hybrid.controller(self.default_controller).value(s, goal)
         aim, circles, self.polylines = self.hybrid.decide(self.t, pose, goal, self.obstacles, value_at)
+        self._use_controller(self.hybrid.controller(self.default_controller))
         self.sensed = circles
         if aim is goal or tuple(aim) == goal:
             return goal, circles
@@ -437,6 +458,9 @@ class Agent:
             kw = {} if est is None else {"current": est}
             if self.hybrid is not None and self.polylines:
                 kw["contours"] = self.polylines      # contours that are no circle: masked as chains
+            if self.hybrid is not None and self.hybrid.pre_step_us:
+                # the automata (and a sweep's adoption) came first: the step gets what is left
+                kw["budget_us"] = max(0.0, self.controller.budget_us - self.hybrid.pre_step_us[-1])
             d = self.controller.step(sample, target, obstacles, **kw)
         g = getattr(self.controller, "gamma_in_use_m", None) if ras else None
         if g is not None:
@@ -450,7 +474,7 @@ class Agent:
                 if plan is not None else 0
             self.ras_remaining = self.controller.tables.delta_s - d.hold_s
         if self.hybrid is not None:
-            self.hybrid.decided(d.status.value)
+            self.hybrid.decided(d.status.value, self.t, d.controls)
         self.steps += 1
         self.step_us.append(d.elapsed_us)
         self.statuses[d.status.value] = self.statuses.get(d.status.value, 0) + 1
@@ -554,10 +578,11 @@ class Agent:
                 self.hybrid.finish(self.t, self.k >= len(self.waypoints), self.collisions > 0)
             else:
                 self.hybrid.system.end(self.hybrid.ctx, self.t)
+            self.hybrid.close()                  # the sweep process, if any
         k = min(self.k, len(self.waypoints) - 1)
         pe, he = self._errors(k)
         us = np.asarray(self.step_us, float)
-        budget = getattr(self.controller, "budget_us", math.nan)
+        budget = getattr(self.default_controller, "budget_us", math.nan)
         legs = [math.hypot(w[0] - a[0], w[1] - a[1]) for w, a in zip(self.waypoints, self.leg_starts)]
         pred = float(np.sum(self.pred_legs)) if self.pred_legs and len(self.pred_legs) == len(self.waypoints) \
             else (self.pred_legs[0] if len(self.waypoints) == 1 and self.pred_legs else math.nan)
@@ -579,7 +604,7 @@ class Agent:
             saturated_by_control={nm: int(c) for nm, c in zip(self.control_names, self.sat_by)},
             limit_violations=self.violations, control_lower=p.lower.tolist(), control_upper=p.upper.tolist(),
             lag_s=list(p.lag_s), current_kind=self.current_kind, current_estimate=self.estimate,
-            mode=str(getattr(self.controller, "mode", "as")), gamma_m=np.asarray(self.gammas, float),
+            mode=str(getattr(self.default_controller, "mode", "as")), gamma_m=np.asarray(self.gammas, float),
             corrections=self.corrections, observed_current=self._observed(),
             sensor=None if self.sensor_cfg is None else {
                 "sweeps": self.hybrid.manager.sweeps if self.hybrid is not None else self.sweeps,
@@ -590,7 +615,7 @@ class Agent:
             depth_log=None if self.depth is None else {c: np.asarray(v, float) for c, v in self.depth.rows.items()})
 
     def _observed(self):
-        obs = getattr(self.controller, "observer", None)
+        obs = getattr(self.default_controller, "observer", None)
         return None if obs is None else tuple(obs.current())
 
 
@@ -634,16 +659,29 @@ class Engine:
         return [a.result() for a in self.agents]
 
 
-def make_agent(controller, model, running_cost, scenario, name="vehicle") -> Agent:
+def make_agent(controller, model, running_cost, scenario, name="vehicle", controllers=None) -> Agent:
     """The agent of a :class:`asmpc.config.ScenarioConfig`: ``model`` is the vehicle's model (the
     tables' own); the plant flies it with the scenario's ``[plant]`` model error (``parameter_scale``,
     ``model_error``: :func:`asmpc.sim.plant.plant_model`), limits and lags. The nominal speed of
-    ``leg_time_ratio`` stays the nominal model's, so ratios compare across model errors."""
+    ``leg_time_ratio`` stays the nominal model's, so ratios compare across model errors.
+
+    ``controllers``: {table set: Controller} for the sets the tables' places bind
+    (``Tables.place_tables``; flown by the hybrid architecture, ``[sensor]``); when None and
+    the scenario runs the automata, they are built here from the tables' sets like
+    ``controller`` (:func:`asmpc.sim.hybrid.like`). Raises ValueError for a binding whose set
+    the tables lack."""
     plant = Plant.from_config(model, running_cost, getattr(scenario, "plant", None))
+    tb = getattr(controller, "tables", None)
+    sensor = getattr(scenario, "sensor", None)
+    if controllers is None and getattr(tb, "place_tables", None) and sensor is not None and \
+            bool(sensor.get("hybrid", True)):
+        from asmpc.sim.hybrid import like, mode_controllers
+        controllers = mode_controllers(tb, lambda t: type(controller)(t, **like(controller)))
+    share_observer(controller, controllers)
     sym = getattr(model, "symmetry", None)
     axes = tuple(sym.pose_axes) if sym is not None and len(getattr(sym, "pose_axes", ())) >= 3 else (0, 1, 2)
     agent = Agent(name, controller, plant, scenario, pose_axes=axes,
-                  nominal_speed_mps=nominal_speed(scenario, model))
+                  nominal_speed_mps=nominal_speed(scenario, model), controllers=controllers)
     dm = getattr(scenario, "depth", None)
     chans = getattr(getattr(controller, "tables", None), "channels", None) or {}
     if dm is not None:
@@ -660,10 +698,20 @@ def make_agent(controller, model, running_cost, scenario, name="vehicle") -> Age
     return agent
 
 
-def run_mission(controller, model, running_cost, scenario, *, max_wall_s: float | None = None) -> MissionResult:
+def share_observer(controller, controllers) -> None:
+    """The table sets' controllers learn the current with the default one's drift observer (RAS):
+    one estimate whichever set decides, compared with whichever set's last prediction."""
+    obs = getattr(controller, "observer", None)
+    for c in (controllers or {}).values():
+        if obs is not None and getattr(c, "observer", None) is not None:
+            c.observer = obs
+
+
+def run_mission(controller, model, running_cost, scenario, *, max_wall_s: float | None = None,
+                controllers=None) -> MissionResult:
     """Fly ``scenario`` (ScenarioConfig) with ``controller`` on the plant of ``model``; never
     raises on controller trouble (fallback decisions are applied and counted in ``statuses``).
     ``max_wall_s``: wall-clock guard, checked before each decision; past it the mission stops
     with ``reached`` False and ``stop_reason`` saying why."""
-    agent = make_agent(controller, model, running_cost, scenario)
+    agent = make_agent(controller, model, running_cost, scenario, controllers=controllers)
     return Engine([agent], make_field(getattr(scenario, "current", None)), max_wall_s=max_wall_s).run()[0]

@@ -17,6 +17,13 @@ without automata). Each decision:
    given what the manager made of the contours (circles, and polylines masked as chains), never
    the true circles.
 
+Table sets (docs/hybrid.md, "Places binding tables"): when the tables bind supervisor places to
+table sets (``Tables.place_tables``, from ``[hybrid] tables`` of the vehicle config), the
+supervisor's places carry the binding (``Place.tables``, :func:`~asmpc.online.automata.supervisor.bind_tables`)
+and :meth:`HybridRun.controller` is, at each decision, the controller of the set the present place
+binds (one per set, built once before the run: :func:`mode_controllers`), else the default one.
+Each decision records the set it flew (``decisions_by_tables``; every transition its ``tables``).
+
 When the main automaton reaches an outcome (Mission Aborted, Failed Mission) the run stops;
 at the end of a run a last tick records Destination reached, or Failed Mission (collision, time
 limit). Times: ``sweep_us`` is the manager's processing of each sweep [µs] (contours,
@@ -43,7 +50,7 @@ BLOCKED_STATUSES = ("all_blocked", "inside_obstacle")
 #: consecutive blocked decisions that make "no feasible reach-set trajectory"
 BLOCKED_DECISIONS = 1
 #: [sensor] keys that are not the sensor's own
-HYBRID_KEYS = ("circle_pad_m", "safety_distance_m", "link_m", "hybrid", "contour_resolution_m")
+HYBRID_KEYS = ("circle_pad_m", "safety_distance_m", "link_m", "hybrid", "contour_resolution_m", "sweeps")
 
 
 class HybridRun:
@@ -52,7 +59,7 @@ class HybridRun:
     obstacle margin [m], ``time_limit_s`` the mission's."""
 
     def __init__(self, sensor_cfg: dict, *, delta_s: float, margin_m: float, time_limit_s: float,
-                 cost_per_m: float = 1.0, area=None):
+                 cost_per_m: float = 1.0, area=None, place_tables=None, controllers=None):
         cfg = {k: v for k, v in sensor_cfg.items() if k not in HYBRID_KEYS}
         self.sensor = RangeSensor(RangeSensorConfig(**cfg))
         ds = sensor_cfg.get("safety_distance_m")
@@ -65,7 +72,17 @@ class HybridRun:
             max_range_m=sc.max_range_m, area=None if area is None else tuple(map(float, area)),
             link_m=sensor_cfg.get("link_m"), resolution_m=float(sensor_cfg.get("contour_resolution_m") or 0.1),
             arc_residual_m=max(0.05, 2.0 * sc.noise_std_m)))
-        self.system = HybridSystem()
+        #: supervisor place -> table set, and the controller of each set (built by the caller)
+        self.place_tables = dict(place_tables or {})
+        self.controllers = dict(controllers or {})
+        missing = sorted(set(self.place_tables.values()) - set(self.controllers))
+        if missing:
+            raise ValueError(f"place(s) {sorted(p for p, n in self.place_tables.items() if n in missing)} bind table "
+                             f"set(s) {missing} that have no controller (the tables hold "
+                             f"{sorted(self.controllers) or 'no table sets'})")
+        self.system = HybridSystem(supervisor_automaton=sup.bind_tables(self.place_tables))
+        self.decision_tables: list = []    # per decision: (t_s, supervisor place, table set or "main")
+        self._decision_controls: list = []  # per decision: the controls flown (tests, left out of --json)
         self.time_limit_s = float(time_limit_s)
         self.cost_per_m = float(cost_per_m)
         self.ctx = MissionContext(T_rd_s=sc.sweep_period_s, delta_s=float(delta_s), time_limit_s=self.time_limit_s)
@@ -78,6 +95,18 @@ class HybridRun:
         self.coincident_sweep_us: list = []  # per decision: the sweep processed at the same instant [µs] (0: none)
         self._last_sweep = None
         self.crossover_steps = 0
+        # [sensor] sweeps = "process": the sweeps go to a child process (asmpc/onboard/sweeps.py)
+        # and this manager only adopts their snapshots, as on board; the simulation waits for
+        # each (so the mission is the same as inline), and counts only the adoption as control time
+        self.sweeps_mode = str(sensor_cfg.get("sweeps", "inline") or "inline")
+        self._proc = None
+        if self.sweeps_mode == "process":
+            from asmpc.onboard.sweeps import SweepProcess
+            self._proc = SweepProcess(self.manager.config)
+        self.adopt_us: list = []           # per sweep (process mode): receiving and adopting its snapshot [µs]
+        self._adopt = None                 # (t_s, µs) of the last adoption
+        self.pre_step_us: list = []        # per decision: control-side time before the step [µs]
+        self.sweep_errors: list = []       # (t_s, message) of sweeps that failed in the child
         self.system.start(self.ctx, 0.0)
         self._mark(0.0)
 
@@ -104,6 +133,10 @@ class HybridRun:
         self.hybrid_us.append((time.perf_counter() - w0) * 1e6)
         ls = self._last_sweep
         self.coincident_sweep_us.append(ls[1] if ls is not None and abs(ls[0] - t) < 1e-9 else 0.0)
+        # what the control side spent before the step: the automata, and in process mode the
+        # adoption of a sweep that arrived at this instant (inline, the sweep is the sensor's)
+        ad = self._adopt
+        self.pre_step_us.append(self.hybrid_us[-1] + (ad[1] if ad is not None and abs(ad[0] - t) < 1e-9 else 0.0))
         return out, list(self.manager.circles), list(self.manager.polylines)
 
     def sense(self, t: float, pose, obstacles_true) -> bool:
@@ -115,16 +148,59 @@ class HybridRun:
         self._pos = (float(pose[0]), float(pose[1]))
         returns = self.sensor.sweep(pose, np.asarray(obstacles_true, float).reshape(-1, 3), t)
         self.snapshots.append((float(t), float(pose[0]), float(pose[1]), float(pose[2])))
-        w0 = time.perf_counter()
-        self.manager.sweep(returns, pose, t)
-        self.sweep_us.append((time.perf_counter() - w0) * 1e6)
+        if self._proc is None:
+            w0 = time.perf_counter()
+            self.manager.sweep(returns, pose, t)
+            self.sweep_us.append((time.perf_counter() - w0) * 1e6)
+        else:
+            self._sweep_in_child(returns, pose, t)
         self._last_sweep = (float(t), self.sweep_us[-1])
         self._tick(t)
         return True
 
-    def decided(self, status: str) -> None:
-        """The decision's status: ``feasible`` for the next tick."""
+    def _sweep_in_child(self, returns, pose, t) -> None:
+        """Process mode: the child sweeps, this manager adopts the snapshot (timed); a sweep the
+        child could not process leaves the manager as it was (recorded in ``sweep_errors``)."""
+        from asmpc.onboard.sweeps import adopt
+        proc = self._proc
+        n_err = len(proc.errors)
+        ok = proc.submit(returns, pose, t) and proc.wait(60.0)
+        w0 = time.perf_counter()
+        snap = proc.latest() if ok else None
+        if snap is not None:
+            adopt(self.manager, snap)
+        us = (time.perf_counter() - w0) * 1e6
+        self.adopt_us.append(us)
+        self._adopt = (float(t), us)
+        self.sweep_us.append(proc.sweep_us[-1] if proc.sweep_us else math.nan)
+        self.sweep_errors.extend(proc.errors[n_err:])
+        if not ok:
+            self.sweep_errors.append((float(t), "the sweep process is gone"))
+
+    def close(self) -> None:
+        """Stop the sweep process (process mode); idempotent."""
+        if self._proc is not None:
+            self._proc.close()
+            self._proc = None
+
+    def decided(self, status: str, t: float | None = None, controls=None) -> None:
+        """The decision's status: ``feasible`` for the next tick; with ``t`` the decision is
+        recorded with the table set it flew (and its ``controls``)."""
         self.blocked = self.blocked + 1 if status in BLOCKED_STATUSES else 0
+        if t is not None:
+            self.decision_tables.append((float(t), self.system.mode, self.tables_name))
+            if controls is not None:
+                self._decision_controls.append(np.array(controls, float))
+
+    @property
+    def tables_name(self) -> str:
+        """The table set the present supervisor place flies ("main": the default tables)."""
+        return self.system.tables or "main"
+
+    def controller(self, default):
+        """The controller of the table set the present place binds, else ``default``."""
+        name = self.system.tables
+        return default if name is None else self.controllers[name]
 
     def finish(self, t: float, reached: bool, collided: bool) -> None:
         """The last tick at the end of the run (destination reached, or failed)."""
@@ -134,11 +210,28 @@ class HybridRun:
         self._tick(t, fill=False)
         if self.finished:
             self.system.end(self.ctx, t)
+        self.close()
 
     def collided(self, t: float) -> None:
         """A collision at ``t``: Failed Mission at once."""
         self.ctx.collided = True
         self._tick(t, fill=False)
+
+    def _transitions(self) -> list:
+        """The joint log, each edge with the table set in force after it (the supervisor's place's)."""
+        out, tb = [], "main"
+        for e in self.system.transitions:
+            if e.automaton == "supervisor":
+                tb = self.place_tables.get(e.target, "main")
+            out.append({"t_s": e.t_s, "automaton": e.automaton, "from": e.source, "to": e.target, "event": e.event,
+                        "tables": tb})
+        return out
+
+    def _by_tables(self) -> dict:
+        out: dict = {}
+        for _t, _m, tb in self.decision_tables:
+            out[tb] = out.get(tb, 0) + 1
+        return out
 
     # -- state ------------------------------------------------------------------------------------------
     @property
@@ -164,7 +257,7 @@ class HybridRun:
     def _mark(self, t):
         m = self.system.mode
         if not self.timeline or self.timeline[-1][1] != m:
-            self.timeline.append((float(t), m))
+            self.timeline.append((float(t), m, self.tables_name))
 
     def summary(self) -> dict:
         """What the run reports (``MissionResult.hybrid``; --json ``hybrid``)."""
@@ -173,15 +266,22 @@ class HybridRun:
         return {"final_mode": self.final_mode, "safety_distance_m": self.safety_distance_m,
                 "sensor": {"aperture_deg": sc.aperture_deg, "max_range_m": sc.max_range_m,
                            "sweep_period_s": sc.sweep_period_s},
-                "transitions": [{"t_s": e.t_s, "automaton": e.automaton, "from": e.source, "to": e.target,
-                                 "event": e.event} for e in self.system.transitions],
-                "mode_timeline": [{"t_s": t, "mode": m} for t, m in self.timeline],
+                "transitions": self._transitions(),
+                "mode_timeline": [{"t_s": t, "mode": m, "tables": tb} for t, m, tb in self.timeline],
+                "place_tables": dict(self.place_tables),
+                "decisions_by_tables": self._by_tables(),
                 "places": {w: self.system.places(w) for w in ("main", "supervisor", "obstacles")},
                 "sweeps": [{"t_s": t, "x": x, "y": y, "psi": p} for t, x, y, p in self.snapshots],
                 "crossovers": [{"t_s": t, "x": x, "y": y, "kind": k} for t, x, y, k in self.manager.choices],
                 "crossover_steps": self.crossover_steps,
-                "contours": [c.points.tolist() for c in self.manager.map.contours(self.snapshots[-1][1:])]
-                if self.snapshots else [],
+                # (process mode: the contour map is the child's; the contours of the shapes instead)
+                "contours": ([c.points.tolist() for c in self.manager.map.contours(self.snapshots[-1][1:])]
+                             if self._proc is None and self.sweeps_mode != "process" else
+                             [sh.contour.points.tolist() for sh in self.manager.shapes]) if self.snapshots else [],
+                "sweeps": self.sweeps_mode,
+                "sweep_errors": [{"t_s": t, "error": str(e)[:300]} for t, e in self.sweep_errors],
+                "adopt_us": _pcts(np.asarray(self.adopt_us, float)),
+                "pre_step_us": _pcts(np.asarray(self.pre_step_us, float)),
                 "sensed_circles": [list(map(float, c)) for c in self.manager.circles],
                 "sensed_chains": len(self.manager.polylines),
                 "shapes": [{"kind": sh.kind, "circle": list(map(float, sh.circle)),
@@ -191,8 +291,36 @@ class HybridRun:
                            for f in r.faults],
                 "hybrid_us": _pcts(us), "sweep_us": _pcts(np.asarray(self.sweep_us, float)),
                 # raw per-decision / per-sweep times for the bench (left out of --json)
-                "_decision_hybrid_us": list(self.hybrid_us), "_decision_sweep_us": list(self.coincident_sweep_us),
+                "_decision_hybrid_us": list(self.hybrid_us), "_decision_sweep_us": list(self.coincident_sweep_us), "_pre_step_us": list(self.pre_step_us),
+                "_adopt_us": list(self.adopt_us),
                 "_sweep_us": list(self.sweep_us)}
+
+
+def mode_controllers(tables, make) -> dict:
+    """{set name: make(tables.modes[name])} for every table set a place of ``tables`` binds:
+    the controllers of the modes, built once before a run (``make`` builds one Controller from
+    a Tables with the caller's settings). Raises ValueError naming a binding whose set the
+    tables lack."""
+    binding = dict(getattr(tables, "place_tables", None) or {})
+    modes = getattr(tables, "modes", None) or {}
+    out = {}
+    for place, name in sorted(binding.items()):
+        if name not in modes:
+            raise ValueError(f"{getattr(tables, 'path', 'the tables')}: place {place!r} binds table set {name!r}, "
+                             f"which the artifact does not hold (its sets: {sorted(modes) or 'none'})")
+        if name not in out:
+            out[name] = make(modes[name])
+    return out
+
+
+def like(controller) -> dict:
+    """The keyword arguments that build a Controller flying like ``controller`` (its runtime
+    mode and RAS settings; the budget and runtime settings stay each table set's own)."""
+    if getattr(controller, "mode", "as") != "ras":
+        return {}
+    return {"mode": "ras", "n_gamma": controller.n_gamma, "corrections": controller.corrections,
+            "gamma_m": "auto" if controller.gamma_auto else controller.gamma_m,
+            "observe_current": controller.observe_current}
 
 
 def _pcts(us) -> dict:

@@ -12,9 +12,12 @@ obstacle contour reading task"), which is a place of its own here; the second "O
 Overcome" edge of Fig. 6.4 is read as Explore -> Normal (the obstacle left before its
 contour concluded). The obstacle events are the obstacle manager's (Fig. 6.6), given by
 :class:`~asmpc.online.automata.system.HybridSystem` (external edges); "no feasible
-trajectory" is this automaton's own guard. ``tables``: None = the mission's tables for every
-place today (a place may bind a mode-specific cloud and V later).
+trajectory" is this automaton's own guard. ``tables``: None = the mission's tables in every
+place of :data:`SUPERVISOR`; :func:`bind_tables` gives a copy whose places bind table sets of the
+artifact (``[hybrid] tables`` of the vehicle config, docs/hybrid.md "Places binding tables").
 """
+
+import dataclasses
 
 from asmpc.online.automata import context as rule
 from asmpc.online.automaton import Automaton, Place, Transition
@@ -47,3 +50,24 @@ TRANSITIONS = (
 )
 
 SUPERVISOR = Automaton("system supervisor (Fig. 6.4)", PLACES, TRANSITIONS, initial=NORMAL_MPC)
+
+
+#: the places that may bind a table set (an outcome flies nothing)
+BINDABLE = tuple(p.name for p in PLACES if not p.final)
+
+
+def bind_tables(place_tables) -> Automaton:
+    """:data:`SUPERVISOR` with ``place_tables`` {place: table-set name} bound (``Place.tables``);
+    places not named keep None (the default tables). Raises ValueError for a place that is not
+    one of :data:`BINDABLE` or a name that is not a non-empty string."""
+    binding = dict(place_tables or {})
+    for place, name in binding.items():
+        if place not in BINDABLE:
+            raise ValueError(f"place {place!r} cannot bind tables: expected one of the supervisor's places "
+                             f"{list(BINDABLE)}")
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"place {place!r}: table-set name {name!r} is not a non-empty string")
+    if not binding:
+        return SUPERVISOR
+    places = tuple(dataclasses.replace(p, tables=binding.get(p.name)) for p in PLACES)
+    return Automaton(SUPERVISOR.name, places, TRANSITIONS, initial=NORMAL_MPC)
