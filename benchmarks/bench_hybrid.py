@@ -8,11 +8,12 @@ the decision's instant, and their sum: the time a single-threaded onboard loop w
 that decision. Medians, p99, p99.9 and max, against the tables' budget.
 
 Each run is flown a second time with the sweeps processed in their own process
-(:class:`asmpc.onboard.sweeps.SweepProcess`, as on a vehicle): the control side then spends per
-decision the step, the automata and, when a sweep's result arrived, its adoption (receiving and
-unpickling the snapshot). The bench waits for each sweep's result before flying on, so the two
-flights are the same mission; the wait is not control-side time (on board the control loop
-adopts whatever has arrived at its tick). ``--realtime PRIO`` runs the bench at SCHED_FIFO (the
+(``[sensor] sweeps = "process"``: :class:`asmpc.onboard.sweeps.SweepProcess`, as on a vehicle):
+the control side then spends per decision the automata, the adoption of a sweep whose result
+arrived (receiving and unpickling the snapshot), and the step, which gets what is left of the
+budget. The simulation waits for each sweep's result before flying on, so both flights are the
+same mission (the same final modes are checked); the wait is not control-side time (on board the
+control loop adopts whatever has arrived at its tick). ``--realtime PRIO`` runs the bench at SCHED_FIFO (the
 onboard setting), so preemption by other jobs on the host does not count as step time.
 """
 
@@ -42,9 +43,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     from asmpc.config import load_scenario_config, load_vehicle_config
     from asmpc.online import Controller, load_tables
-    from asmpc.online import obstacle_manager as om
     from asmpc.onboard import set_realtime
-    from asmpc.onboard.sweeps import SweepProcess, adopt
     from asmpc.sim import run_mission
     if a.realtime:
         set_realtime(a.realtime)
@@ -53,7 +52,6 @@ def main(argv=None):
     ctl = Controller(tb)
     step, auto, sweep, total, modes = [], [], [], [], {}
     ctl_total, adopt_all, child_us, split_modes = [], [], [], {}
-    inline_sweep = om.ObstacleManager.sweep
     rng = np.random.default_rng(0)
     for name in SCENARIOS:
         base = load_scenario_config(ROOT / "examples" / f"{name}.toml")
@@ -68,38 +66,17 @@ def main(argv=None):
             w = np.asarray(hy["_decision_sweep_us"], float)
             n = min(len(s), len(h), len(w))
             step.extend(s[:n]), auto.extend(h[:n]), sweep.extend(hy["_sweep_us"]), total.extend(s[:n] + h[:n] + w[:n])
-            # the same run, the sweeps in their own process
-            adopted = {}
-            procs = {}
-
-            def split(self, returns, pose, t, procs=procs, adopted=adopted):
-                proc = procs.get(id(self))
-                if proc is None:
-                    proc = procs[id(self)] = SweepProcess(self.config)
-                proc.submit(returns, pose, t)
-                proc.wait(60.0)
-                w0 = time.perf_counter()
-                snap = proc.latest()
-                if snap is not None:
-                    adopt(self, snap)
-                adopted[float(t)] = (time.perf_counter() - w0) * 1e6
-            om.ObstacleManager.sweep = split
-            try:
-                res2 = run_mission(ctl, cfg.model, cfg.cost, sc)
-            finally:
-                om.ObstacleManager.sweep = inline_sweep
-                for proc in procs.values():
-                    child_us.extend(proc.sweep_us)
-                    proc.close()
+            # the same run, the sweeps in their own process ([sensor] sweeps = "process")
+            sc2 = dataclasses.replace(sc, sensor={**sc.sensor, "sweeps": "process"})
+            res2 = run_mission(ctl, cfg.model, cfg.cost, sc2)
             hy2 = res2.hybrid
             split_modes[hy2["final_mode"]] = split_modes.get(hy2["final_mode"], 0) + 1
             s2 = np.asarray(res2.step_us, float)
-            h2 = np.asarray(hy2["_decision_hybrid_us"], float)
-            ts = [r.t for r in res2.records]
-            n2 = min(len(s2), len(h2), len(ts))
-            ad = np.array([adopted.get(float(t), 0.0) for t in ts[:n2]])
-            ctl_total.extend(s2[:n2] + h2[:n2] + ad)
-            adopt_all.extend(adopted.values())
+            pre = np.asarray(hy2["_pre_step_us"], float)
+            n2 = min(len(s2), len(pre))
+            ctl_total.extend(s2[:n2] + pre[:n2])
+            adopt_all.extend(hy2["_adopt_us"])
+            child_us.extend(hy2["_sweep_us"])
     budget = float(ctl.budget_us)
     out = {"budget_us": budget, "final_modes": modes, "final_modes_split": split_modes,
            "runs": len(SCENARIOS) * a.seeds, "realtime_priority": a.realtime}
@@ -123,6 +100,10 @@ def main(argv=None):
     tot2 = out["  control side total: step + automata + adopt"]["p999_us"]
     print(f"budget target, sweeps in their own process: control side p99.9 <= {budget:.0f} µs: "
           f"{'met' if tot2 <= budget else 'MISSED'} ({tot2:.0f} µs); same final modes: {split_modes == modes}")
+    over = int((np.asarray(ctl_total, float) > budget).sum())
+    out["control_side_over_budget"] = {"decisions": over, "of": len(ctl_total)}
+    print(f"control side over the budget: {over} of {len(ctl_total)} decisions (the step's own minimum — the "
+          f"nearest obstacles masked, one chunk of points — runs past a deadline already spent)")
     Path(a.json).parent.mkdir(parents=True, exist_ok=True)
     Path(a.json).write_text(json.dumps(out, indent=2))
 

@@ -26,7 +26,9 @@ def tables(request):
 
 @pytest.fixture
 def loop(tables):
-    lp = FixedRateLoop(Controller(tables), rate_hz=10.0, max_state_age_s=0.35)
+    # a budget no loaded host exceeds: these tests are about holding and replanning, and a
+    # budget_exceeded step is (rightly) retried at the next tick
+    lp = FixedRateLoop(Controller(tables, budget_us=1e6), rate_hz=10.0, max_state_age_s=0.35)
     lp.set_target((4.0, 3.0, 0.5))
     return lp
 

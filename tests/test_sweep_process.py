@@ -20,16 +20,18 @@ def _split_sweep(monkeypatch):
     """Patch ObstacleManager.sweep: a sensor-side twin takes the sweep, the manager itself only
     adopts the twin's snapshot after a pickle round trip."""
     from asmpc.online import obstacle_manager as om
-    from asmpc.onboard.sweeps import adopt, sweep_snapshot
+    from asmpc.onboard.sweeps import SensorSide, adopt
     original = om.ObstacleManager.sweep
     twins = {}
 
     def sweep(self, returns, pose, t):
+        if getattr(self, "_twin", False):                  # the sensor side sweeps for real
+            return original(self, returns, pose, t)
         twin = twins.get(id(self))
         if twin is None:
-            twin = twins[id(self)] = om.ObstacleManager(self.config)
-        original(twin, returns, pose, t)
-        adopt(self, pickle.loads(pickle.dumps(sweep_snapshot(twin))))
+            twin = twins[id(self)] = SensorSide(self.config)
+            twin.manager._twin = True
+        adopt(self, pickle.loads(pickle.dumps(twin.sweep(returns, pose, t))))
     monkeypatch.setattr(om.ObstacleManager, "sweep", sweep)
     return twins
 
@@ -81,20 +83,48 @@ def _config():
                          aperture_rad=math.radians(45.0), rays=91, max_range_m=8.0)
 
 
+def _assert_same(a, b, where="snapshot"):
+    """Deep equality of snapshot values: dicts, sequences, sets, arrays, floats (NaN = NaN),
+    and objects by their attributes."""
+    if isinstance(a, dict) or isinstance(b, dict):
+        assert isinstance(a, dict) and isinstance(b, dict) and a.keys() == b.keys(), where
+        for k in a:
+            _assert_same(a[k], b[k], f"{where}.{k}")
+    elif isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b), err_msg=where)
+    elif isinstance(a, (set, frozenset)):
+        assert a == b, where
+    elif isinstance(a, (list, tuple)):
+        assert type(a) is type(b) and len(a) == len(b), where
+        for k, (x, y) in enumerate(zip(a, b)):
+            _assert_same(x, y, f"{where}[{k}]")
+    elif isinstance(a, float) and isinstance(b, float) and math.isnan(a):
+        assert math.isnan(b), where
+    elif hasattr(a, "__dict__") or hasattr(a, "__slots__"):
+        assert type(a) is type(b), where
+        _assert_same(vars(a) if hasattr(a, "__dict__") else {k: getattr(a, k) for k in a.__slots__},
+                     vars(b) if hasattr(b, "__dict__") else {k: getattr(b, k) for k in b.__slots__}, where)
+    else:
+        assert a == b, (where, a, b)
+
+
 def test_the_child_process_gives_the_snapshots_of_a_local_manager():
     from asmpc.online.obstacle_manager import ObstacleManager
-    from asmpc.onboard.sweeps import SweepProcess, adopt, sweep_snapshot
+    from asmpc.onboard.sweeps import SensorSide, SweepProcess, adopt
     cfg = _config()
     local, mirror = ObstacleManager(cfg), ObstacleManager(cfg)
+    watch = SensorSide(cfg)                                # what a sweep writes, in this process
     with SweepProcess(cfg) as proc:
         for returns, pose, t in _sweeps():
             local.sweep(returns, pose, t)
+            expected = watch.sweep(returns, pose, t)
             assert proc.submit(returns, pose, t)
             snap = proc.latest(timeout_s=30.0)
             assert snap is not None and proc.last_t == t
             adopt(mirror, snap)
             # everything a sweep writes, the same (sensor-only map and memory aside)
-            assert pickle.dumps(sweep_snapshot(mirror)) == pickle.dumps(sweep_snapshot(local))
+            _assert_same(snap, expected)                        # the child's snapshot: this process's
+            _assert_same({k: getattr(mirror, k) for k in expected}, {k: getattr(local, k) for k in expected})
             assert mirror.circles == local.circles
             assert [p.tolist() for p in mirror.polylines] == [p.tolist() for p in local.polylines]
             assert [c.point for c in mirror.candidates] == [c.point for c in local.candidates]
@@ -122,3 +152,35 @@ def test_a_sweep_that_raises_in_the_child_is_reported_and_the_child_goes_on():
     assert not proc.alive
     assert proc.submit(*sweeps[2]) is False                # gone: refused, not raised
     assert proc.latest() is None
+
+
+def test_sensor_sweeps_process_flies_the_same_mission_and_reports_its_times(default_build, default_config):
+    """[sensor] sweeps = "process" (the engine's own path, no patching): the same mission as
+    inline, the adoption timed, the step given the decision's time left."""
+    import dataclasses
+    from asmpc.config import load_scenario_config
+    from asmpc.online import Controller, load_tables
+    from asmpc.sim import run_mission
+    tables = load_tables(default_build.path)
+    sc = load_scenario_config(EXAMPLES / "fig6_10_a.toml")
+    one = run_mission(Controller(tables, budget_us=1e7), default_config.model, default_config.cost, sc)
+    sc2 = dataclasses.replace(sc, sensor={**sc.sensor, "sweeps": "process"})
+    two = run_mission(Controller(tables, budget_us=1e7), default_config.model, default_config.cost, sc2)
+    j1, j2 = one.to_json_dict(), two.to_json_dict()
+    assert j1["transitions"] == j2["transitions"] and j1["final_mode"] == j2["final_mode"] == "destination_reached"
+    for k in one.log:
+        np.testing.assert_array_equal(np.asarray(one.log[k]), np.asarray(two.log[k]), err_msg=k)
+    h = two.hybrid
+    assert h["sweeps"] == "process" and h["sweep_errors"] == []
+    assert len(h["_adopt_us"]) == len(h["_sweep_us"]) == len(one.hybrid["_sweep_us"]) > 0
+    assert all(p >= a for p, a in zip(h["_pre_step_us"], h["_decision_hybrid_us"]))
+    assert one.hybrid["sweeps"] == "inline" and one.hybrid["_adopt_us"] == []
+
+
+def test_sensor_sweeps_must_be_inline_or_process(tmp_path):
+    from asmpc.config import ConfigError, load_scenario_config
+    text = (EXAMPLES / "fig6_12_e.toml").read_text().replace("[sensor]", '[sensor]\nsweeps = "thread"', 1)
+    (tmp_path / "s.toml").write_text(text)
+    with pytest.raises(ConfigError, match="sweeps"):
+        load_scenario_config(tmp_path / "s.toml")
+    assert load_scenario_config(EXAMPLES / "fig6_12_e.toml").sensor["sweeps"] == "inline"

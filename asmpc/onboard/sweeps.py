@@ -12,11 +12,10 @@ The split of :class:`~asmpc.online.obstacle_manager.ObstacleManager`'s state:
 
 * the **sensor side** (this module's child process) owns a manager that takes every sweep: the
   contour map, the shapes, the circles and chains, the candidates and their clocks;
-* the **control side** owns a manager that never sweeps: it :func:`adopt` s the newest
-  :func:`sweep_snapshot` of the sensor side (a dict of the attributes a sweep writes, less the
-  contour map and its memory) at the start of a tick, and keeps what only it writes (the
-  automaton's place, the read-contour clock, the detection latch, the chosen crossover point and
-  the V cache: :data:`CONTROL_SIDE`). Its ``context`` and ``crossover_target`` then answer as one
+* the **control side** owns a manager that never sweeps: it :func:`adopt` s the newest snapshot
+  of the sensor side (:class:`SensorSide`: the attributes its sweeps write, less the contour map
+  and its memory) at the start of a tick, and keeps what only it writes (the automaton's place,
+  the read-contour clock, the detection latch, the chosen crossover point, the V cache). Its ``context`` and ``crossover_target`` then answer as one
   manager that did both (tests/test_sweep_process.py replays whole missions both ways).
 
 The cost on the control side is one ``recv`` (unpickling the snapshot: tens of µs) per sweep;
@@ -32,36 +31,62 @@ mission or hold), as it would a sensor that stopped. numpy + the standard librar
 
 from __future__ import annotations
 
-import multiprocessing as mp
+import os
+import socket
+import subprocess
+import sys
 import time
 import traceback
+from multiprocessing.connection import Connection
+from pathlib import Path
 from typing import Optional
 
-#: ObstacleManager attributes written outside ``sweep`` (by ``context`` and ``crossover_target``):
-#: the control side's own, never taken from a snapshot
-CONTROL_SIDE = frozenset({"config", "_place", "_read_since", "_detected", "chosen", "choices", "_v_cache"})
 #: attributes only the sweeping side needs (the contour map and the candidates' memory): not sent
 SENSOR_ONLY = frozenset({"map", "_memory"})
 
 
-def sweep_snapshot(manager) -> dict:
-    """What a sweep wrote into ``manager`` (every attribute but :data:`CONTROL_SIDE` and
-    :data:`SENSOR_ONLY`): references, so a sweep's later reassignments do not change it."""
-    return {k: v for k, v in vars(manager).items() if k not in CONTROL_SIDE and k not in SENSOR_ONLY}
+def _fingerprint(v):
+    """Identity, and the length of a container (an in-place append changes it)."""
+    try:
+        return id(v), len(v) if isinstance(v, (list, dict, set)) else None
+    except TypeError:
+        return id(v), None
+
+
+class SensorSide:
+    """The manager that takes every sweep, and the attributes its sweeps have written: what a
+    snapshot carries. Found by watching, not listed: an attribute is the sensor side's once a
+    ``sweep`` has reassigned it (or grown it in place), so what ``context`` and
+    ``crossover_target`` alone write (the control side's: the automaton's place, the reading
+    clock, the latch, the chosen point, the V cache, whatever the manager adds later) is never
+    sent, and the control side keeps its own."""
+
+    def __init__(self, config):
+        from asmpc.online.obstacle_manager import ObstacleManager
+        self.manager = ObstacleManager(config)
+        self.written: set = set()
+
+    def sweep(self, returns, pose, t) -> dict:
+        """Process one sweep; its snapshot (the written attributes, by reference)."""
+        m = self.manager
+        before = {k: _fingerprint(v) for k, v in vars(m).items()}
+        m.sweep(returns, pose, t)
+        for k, v in vars(m).items():
+            if k not in SENSOR_ONLY and before.get(k) != _fingerprint(v):
+                self.written.add(k)
+        return {k: getattr(m, k) for k in self.written}
 
 
 def adopt(manager, snap: dict) -> None:
-    """Make the control-side ``manager`` see the sensor side's state ``snap`` (its own
-    :data:`CONTROL_SIDE` attributes are kept)."""
+    """Make the control-side ``manager`` see the sensor side's state ``snap`` (a
+    :meth:`SensorSide.sweep` snapshot; the manager's own other attributes are kept)."""
     for k, v in snap.items():
-        if k not in CONTROL_SIDE:
-            setattr(manager, k, v)
+        setattr(manager, k, v)
 
 
 def _serve(conn, config) -> None:
     """The child: a manager that takes every sweep sent and answers each with its snapshot."""
-    from asmpc.online.obstacle_manager import ObstacleManager
-    manager = ObstacleManager(config)
+    side = SensorSide(config)
     while True:
         try:
             msg = conn.recv()
@@ -72,8 +97,8 @@ def _serve(conn, config) -> None:
         returns, pose, t = msg
         w0 = time.perf_counter()
         try:
-            manager.sweep(returns, pose, t)
-            reply = ("ok", float(t), (time.perf_counter() - w0) * 1e6, sweep_snapshot(manager))
+            snap = side.sweep(returns, pose, t)
+            reply = ("ok", float(t), (time.perf_counter() - w0) * 1e6, snap)
         except Exception as e:                 # reported to the control side, never fatal here
             reply = ("error", float(t), (time.perf_counter() - w0) * 1e6,
                      f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=3)}")
@@ -83,20 +108,37 @@ def _serve(conn, config) -> None:
             return
 
 
+def _child_main(fd: int) -> None:
+    """Entry point of the child interpreter: the socket ``fd``, the config as its first message."""
+    conn = Connection(fd)
+    try:
+        config = conn.recv()
+    except (EOFError, OSError):
+        return
+    _serve(conn, config)
+
+
 class SweepProcess:
     """A child process that owns the sensor side of an obstacle manager (module docstring).
 
-    ``config``: the :class:`~asmpc.online.obstacle_manager.ManagerConfig`. ``start_method``:
-    multiprocessing's ("spawn" by default: the child imports numpy and asmpc.online only, and
-    is safe whatever threads the parent runs). Set up once; :meth:`submit` from the sensor
-    driver's thread, :meth:`latest` from the control thread."""
+    ``config``: the :class:`~asmpc.online.obstacle_manager.ManagerConfig`. The child is a fresh
+    interpreter (``python -c``, importing numpy and asmpc.online only) joined by a socket pair:
+    not a fork (safe whatever threads the parent runs) and not multiprocessing's "spawn", which
+    re-runs the caller's main script and so needs an ``if __name__ == "__main__"`` guard in it.
+    Set up once; :meth:`submit` from the sensor driver's thread, :meth:`latest` from the
+    control thread."""
 
-    def __init__(self, config, start_method: str = "spawn"):
-        ctx = mp.get_context(start_method)
-        self._conn, child = ctx.Pipe(duplex=True)
-        self._proc = ctx.Process(target=_serve, args=(child, config), daemon=True, name="asmpc-sweeps")
-        self._proc.start()
+    def __init__(self, config):
+        parent, child = socket.socketpair()
+        env = dict(os.environ)
+        root = str(Path(__file__).resolve().parents[2])          # this asmpc, whatever the cwd
+        env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+        code = f"from asmpc.onboard.sweeps import _child_main; _child_main({child.fileno()})"
+        self._proc = subprocess.Popen([sys.executable, "-c", code], pass_fds=(child.fileno(),), env=env,
+                                      stdin=subprocess.DEVNULL, close_fds=True)
         child.close()
+        self._conn = Connection(parent.detach())
+        self._conn.send(config)
         self.errors: list = []            # (t_s, message) of sweeps that raised in the child
         self.sweep_us: list = []          # the child's processing time of each sweep [µs]
         self.last_t: Optional[float] = None
@@ -104,7 +146,7 @@ class SweepProcess:
 
     @property
     def alive(self) -> bool:
-        return self._proc.is_alive()
+        return self._proc.poll() is None
 
     def submit(self, returns, pose, t: float) -> bool:
         """Send one sweep (its returns, the pose (x, y, ψ) it was taken from, its time [s]).
@@ -146,15 +188,16 @@ class SweepProcess:
         return float("inf") if self._last_wall is None else time.monotonic() - self._last_wall
 
     def close(self, timeout_s: float = 2.0) -> None:
-        """Stop the child (it finishes the sweep in hand)."""
+        """Stop the child (it finishes the sweep in hand); idempotent."""
         try:
             self._conn.send(None)
-        except (EOFError, OSError, BrokenPipeError):
+        except (EOFError, OSError, BrokenPipeError, ValueError):
             pass
-        self._proc.join(timeout_s)
-        if self._proc.is_alive():
-            self._proc.terminate()
-            self._proc.join(timeout_s)
+        try:
+            self._proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.wait(timeout_s)
         self._conn.close()
 
     def __enter__(self):

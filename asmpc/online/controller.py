@@ -208,6 +208,7 @@ class Controller:
         if not (self.budget_us > 0 and math.isfinite(self.budget_us)):
             raise ValueError(f"budget_us must be a positive number of microseconds, got {budget_us!r}")
         self._call_budget_us = self.budget_us        # this step's budget (step(..., budget_us=))
+        self._tail_ns = 50_000.0                      # running estimate of the step's tail after its cuts [ns]
         if self.chunk_size < 1:
             raise ValueError(f"chunk_size must be >= 1, got {chunk_size!r}")
         if not (self.obstacle_margin_m >= 0 and math.isfinite(self.obstacle_margin_m)):
@@ -336,6 +337,9 @@ class Controller:
             self._esc_slack_max = float(self._esc_grow.max()) if self._esc_grow.size else 0.0
         self._jall = np.full(self._N, math.inf)                      # J of every point (escape test)
         self._esc_ns = 30_000.0                                      # running estimate of one batch [ns]
+        # and its recent peak (decaying 10 % a batch): a batch costs 0.1-0.5 ms, and the budget is
+        # kept at p99.9 only if the cut plans for the slow ones, not the mean
+        self._esc_peak_ns = 30_000.0
         self._near = mid
         # RAS corrections through A_f ∩ A_b: the clouds at the intermediate times jΔ/N_γ, when
         # the tables hold them ([cloud] intermediate = N_γ); else the Δ cloud's path samples
@@ -983,7 +987,9 @@ class Controller:
                 return fast
         if c0 is None:                                  # CPU clock at the step's start, estimated
             c0 = work_ns() - (time.perf_counter_ns() - t0)
-        deadline = c0 + budget_ns                       # on this thread's CPU clock (asmpc/online/clock.py)
+        # on this thread's CPU clock (asmpc/online/clock.py), less the measured time the step
+        # takes after its last cut (the entry choice, the prediction, the Decision)
+        deadline = c0 + budget_ns - self._tail_ns
         margin = self.obstacle_margin_m
         blocked, relaxed, kept, cut = None, False, margin, []
         if obs is not None:
@@ -1040,6 +1046,7 @@ class Controller:
             cur_b = (cb * cx + sb * cy, -sb * cx + cb * cy) if drifting else None
             best_j, best_i, esc_pen = self._escape_pick(s, esc_obs, margin, cur_b, deadline, cut, best_j, best_i,
                                                         tx, ty)
+        tail0 = work_ns()                               # the cuts are over: what follows is the tail
         best_k = None
         if entries is not None:
             paths, ks, costs = entries
@@ -1070,8 +1077,10 @@ class Controller:
                         ([_INSIDE] if inside_target else []) + ([notes] if notes else []) +
                         ([f"no maneuver after the chosen path stays clear of the obstacles known "
                           f"({1.0 - esc_pen / self._v_max:.0%} of the way)"] if esc_pen > 0 and best_k is None else []))
-        return Decision(self._controls[best_i][:segs], self._segment_s, pred, best_j, self._order_list[best_i],
-                        status, elapsed, evaluated, msg, duration_s=duration, margin_relaxed=relaxed)
+        d = Decision(self._controls[best_i][:segs], self._segment_s, pred, best_j, self._order_list[best_i],
+                     status, elapsed, evaluated, msg, duration_s=duration, margin_relaxed=relaxed)
+        self._tail_ns = running_estimate(self._tail_ns, work_ns() - tail0, 0.1)
+        return d
 
     def _fast(self, t0, s, budget_ns, inside_target=False, current=None, notes="", attract=None):
         """The obstacle-free step far from the target: one pass over the cloud, plus the
@@ -1242,7 +1251,7 @@ class Controller:
             if not Jb[0] < tot_best:          # sorted: nothing here (or later) beats the best total
                 break
             start = work_ns()
-            if start + self._esc_ns > deadline:
+            if start + max(self._esc_ns, self._esc_peak_ns) > deadline:
                 cut.append(f"escape test on {tested} of the points")
                 break
             X, Y = self._escape_samples(corners, I, tx, ty)
@@ -1252,7 +1261,9 @@ class Controller:
             if tot[k] < tot_best:
                 tot_best, i_best, pen_best = float(tot[k]), int(I[k]), float(vmax * (1.0 - frac[k]))
             tested += len(I)
-            self._esc_ns = running_estimate(self._esc_ns, work_ns() - start, 0.1)
+            took = work_ns() - start
+            self._esc_ns = running_estimate(self._esc_ns, took, 0.1)
+            self._esc_peak_ns = max(float(took), 0.9 * self._esc_peak_ns)
         if not tested:
             return best_j, best_i, 0.0
         return tot_best, i_best, pen_best
