@@ -242,3 +242,23 @@ def test_decisions_cannot_corrupt_the_tables(ctl, small_tables):
     with pytest.raises(ValueError):
         d.controls[0, 0] = 99.0
     assert not small_tables.V.flags.writeable and not small_tables.cloud_points.flags.writeable
+
+
+def test_values_is_value_for_many_states_at_once(small_tables):
+    """Controller.values (the crossover choice's batched V): the same numbers as value(), NaN
+    for invalid rows and states outside the table, all NaN for a bad target; never raises."""
+    import math
+    from asmpc.online import Controller
+    c = Controller(small_tables)
+    rng = np.random.default_rng(5)
+    S = np.column_stack([rng.uniform(-8, 8, 300), rng.uniform(-8, 8, 300), rng.uniform(-10, 10, 300)])
+    S[3, 0], S[5, 1], S[7, 2] = 1e6, np.nan, np.inf
+    for tg in ((4.0, 0.5, 0.0), (-2.0, 3.0, 2.9), (0.0, 0.0, -math.pi)):
+        one = np.array([c.value(s, tg) for s in S])
+        many = c.values(S, tg)
+        assert np.array_equal(np.isnan(one), np.isnan(many)) and 0 < np.isnan(one).sum() < len(S)
+        np.testing.assert_array_equal(one[~np.isnan(one)], many[~np.isnan(many)])
+    assert np.isnan(c.values(S[:4], (0.0, 0.0))).all()                 # a bad target
+    assert np.isnan(c.values([[1.0, 2.0]], (0.0, 0.0, 0.0))).all()      # wrong width
+    assert np.isnan(c.values("not states", (0.0, 0.0, 0.0))).all()
+    assert c.values(np.zeros((0, 3)), (0.0, 0.0, 0.0)).shape == (0,)

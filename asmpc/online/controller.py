@@ -565,6 +565,35 @@ class Controller:
         except Exception:
             return math.nan
 
+    def values(self, states, target: PoseLike) -> np.ndarray:
+        """:meth:`value` for many states at once (k, n) towards one ``target``: one interpolation
+        pass instead of k (a crossover choice weighs several candidate points: ~75 µs a
+        :meth:`value` call, mostly the per-call interpolation set-up). NaN where a state is
+        invalid or outside the table; never raises (all NaN if ``target`` is bad). Infinite
+        horizon tables; for V_T use :meth:`value`."""
+        try:
+            S = np.asarray(states, dtype=float)
+            if S.ndim == 1:
+                S = S.reshape(1, -1)
+            out = np.full(len(S), math.nan)
+            t = parse_pose(target)[0]
+            if t is None or S.ndim != 2 or S.shape[1] != self._n or self._value.V_T is not None or not len(S):
+                return out
+            ix, iy, ipsi = self._pose_axes
+            ct, st = math.cos(t[2]), math.sin(t[2])
+            ok = np.isfinite(S).all(axis=1)
+            with np.errstate(invalid="ignore", over="ignore"):      # non-finite rows are dropped by ok
+                dx, dy = S[:, ix] - t[0], S[:, iy] - t[1]
+                E = (ct * dx + st * dy, -st * dx + ct * dy, (S[:, ipsi] - t[2] + math.pi) % (2 * math.pi) - math.pi)
+                Q = np.stack([E[j] if rel else S[:, j] for rel, j in self._qmap])      # (grid axes, k)
+                for i, lo, hi in self._grid_bounds._axes:
+                    ok &= (Q[i] >= lo) & (Q[i] <= hi)
+            if ok.any():
+                out[ok] = self._interp(self._Vp, np.ascontiguousarray(Q[:, ok]))
+            return out
+        except Exception:
+            return np.full(len(np.atleast_2d(np.asarray(states, dtype=object))), math.nan)
+
     def _select(self, s):
         """Choose the slice(s) for the sampled state ``s``: the nearest slice's paths for the
         geometry, the evaluator's points (nearest, or the blend). Returns a message or ""."""
