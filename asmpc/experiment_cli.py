@@ -3,6 +3,10 @@
 ``asmpc-experiment formation-compare [--json]`` flies the conventional MPC and AS-MPC on the same
 2-vehicle formation (:mod:`asmpc.formation.compare`).
 
+``asmpc-experiment formation-passage [--json] [--seed N] [--runs K]`` flies 3 AS-MPC vehicles
+triangle -> line -> triangle through a narrow passage on the formation-pattern automaton of
+Fig. 6.9c (:mod:`asmpc.formation.passage`).
+
 ``asmpc-experiment table-4.2 [--json]`` runs every cell (3 situations × 7 noise levels, ``--runs``
 seeded runs each) of the two-AUV side-by-side formation and prints the averages of TM, FM, CM and
 C beside the thesis's numbers (or, with ``--json``, ``{"cells": [...], "trends": {...}, ...}``).
@@ -210,6 +214,99 @@ def formation_compare_cmd(as_json, runs, seed, tables_path, scenario_path, situa
         click.echo(json.dumps(r, indent=1))
     else:
         click.echo(_fc_text(r))
+
+
+
+def _fp_text(r: dict) -> str:
+    sc, sm = r["scenario"], r["summary"]
+    lines = [f"formation-passage: 3 vehicles, triangle -> line -> triangle through a {sc['gap_width_m']:g} m gap at "
+             f"{sc['gap_along_m']:g} m (the triangle needs {sc['triangle_width_m']:.2f} m, the line "
+             f"{sc['line_width_m']:.2f} m); {sm['runs']} runs, seed {r['seed']}, noise var {sc['noise_var']:g}, "
+             f"comms {r['config']['comms']}", ""]
+    for k, run in enumerate(r["runs"]):
+        lines.append(f"run {k}: {'reached' if run['reached'] else 'NOT reached'} at {run['time_s']:.1f} s; "
+                     f"min vehicle distance {run['min_vehicle_distance_m']:.2f} m, min obstacle clearance "
+                     f"{run['min_obstacle_clearance_m']:.2f} m, collisions {run['vehicle_collisions']} vehicle-vehicle, "
+                     f"{run['obstacle_collisions']} vehicle-obstacle"
+                     + ("" if run["logs_agree"] else "; the vehicles' automata disagree"))
+        for e in run["transitions"]:
+            lines.append(f"    {e['t_s']:7.2f} s  {e['from']:>12} -> {e['to']:<12} {e['event']}")
+    d, c = sm["min_vehicle_distance_m"], sm["min_obstacle_clearance_m"]
+    lines += ["", f"summary: reached {sm['reached']} of {sm['runs']}; collisions {sm['collisions']} "
+                  f"({sm['vehicle_collisions']} vehicle-vehicle, {sm['obstacle_collisions']} vehicle-obstacle; "
+                  f"vehicle radius {sc['vehicle_radius_m']:g} m); pattern sequence triangle -> line -> triangle in "
+                  f"{sm['pattern_sequence_ok']} of {sm['runs']}",
+              f"min vehicle distance [m] min / p50 / max: {d['min']:.2f} / {d['p50']:.2f} / {d['max']:.2f}; "
+              f"min obstacle clearance [m]: {c['min']:.2f} / {c['p50']:.2f} / {c['max']:.2f}"]
+    return "\n".join(lines)
+
+
+@cli.command("formation-passage")
+@click.option("--json", "as_json", is_flag=True, help='Print JSON ({"runs": [...], "summary": {...}, ...}).')
+@click.option("--runs", type=click.IntRange(1, 10000), default=1, show_default=True,
+              help="Seeded runs (run r: noise from (seed, r), the channel from (seed, r, 1)).")
+@click.option("--seed", type=click.IntRange(0, 2 ** 63 - 1), default=0, show_default=True, help="Base seed.")
+@click.option("--tables", "tables_path", type=click.Path(dir_okay=False), default="build/unicycle.h5",
+              show_default=True, help="AS-MPC tables of a unicycle (asmpc-build examples/unicycle.toml).")
+@click.option("--noise-var", type=click.FloatRange(0.0, 1.0), default=0.002, show_default=True,
+              help="Velocity disturbance variance per 0.1 s sample [(m/s)^2] (the Ch. 4 drift); 0: no noise at all.")
+@click.option("--sensor-std", type=click.FloatRange(0.0, 5.0), default=0.05, show_default=True,
+              help="Position measurement noise [m] (with --noise-var > 0).")
+@click.option("--comms", type=click.Choice(["acoustic", "perfect"]), default="acoustic", show_default=True,
+              help="Neighbours known through the acoustic channel model, or at once and exactly.")
+@click.option("--delay-s", type=click.FloatRange(0.0, 5.0), default=0.1, show_default=True,
+              help="The acoustic modem's latency [s].")
+@click.option("--loss", type=click.FloatRange(0.0, 1.0), default=0.0, show_default=True,
+              help="Packet-loss probability of the acoustic channel (0..1).")
+@click.option("--gap-width", type=float, default=2.0, show_default=True,
+              help="Free width of the passage [m]: narrower than the triangle needs, wide enough for the line.")
+@click.option("--vehicle-radius", type=float, default=0.2, show_default=True,
+              help="Vehicle radius [m]: two vehicles closer than twice this collide.")
+@click.option("--keep-out", type=float, default=1.2, show_default=True,
+              help="No chosen path comes within this [m] of a neighbour's predicted position (moving keep-out).")
+def formation_passage_cmd(as_json, runs, seed, tables_path, noise_var, sensor_std, comms, delay_s, loss, gap_width,
+                          vehicle_radius, keep_out):
+    """A 3-vehicle formation through a narrow passage: triangle -> line -> triangle on the
+    formation-pattern automaton of thesis Fig. 6.9c (every vehicle its own copy), with neighbours'
+    predicted positions as moving keep-out constraints. Per run: reached, the pattern transitions,
+    min inter-vehicle distance, min obstacle clearance, collisions; and a summary."""
+    import math
+    from pathlib import Path
+
+    from asmpc.formation.passage import PassageConfig, PassageError, PassageScenario, passage_experiment
+    for name, v in (("--gap-width", gap_width), ("--vehicle-radius", vehicle_radius), ("--keep-out", keep_out)):
+        if not (math.isfinite(v) and v > 0):
+            _fail(name, f"must be a positive number of metres, got {v!r}")
+    if not Path(tables_path).is_file():
+        _fail("--tables", f"no such file: {tables_path} (build it: asmpc-build examples/unicycle.toml -o {tables_path})")
+    from asmpc.online import load_tables
+    try:
+        tables = load_tables(tables_path)
+    except Exception as exc:                     # an artifact that does not load: bad input, not a crash
+        _fail("--tables", f"cannot load {tables_path}: {exc}")
+    try:
+        sc = PassageScenario(noise_var=noise_var, sensor_std_m=sensor_std, gap_width_m=gap_width,
+                             vehicle_radius_m=vehicle_radius)
+        cfg = PassageConfig(comms=comms, delay_s=delay_s, loss_prob=loss, keep_out_m=keep_out)
+    except PassageError as exc:
+        _fail(_option_of(str(exc)), str(exc))
+    from asmpc.formation.passage import check_passage
+    try:
+        check_passage(sc, tables, cfg)
+    except PassageError as exc:
+        _fail(_option_of(str(exc)), str(exc))
+    r = passage_experiment(sc, tables, seed, runs, cfg)
+    if as_json:
+        click.echo(json.dumps(r, indent=1))
+    else:
+        click.echo(_fp_text(r))
+
+
+def _option_of(message: str) -> str:
+    """The CLI option a PassageError is about (its field name first)."""
+    field_ = message.split(":", 1)[0].strip()
+    return {"gap_width_m": "--gap-width", "vehicle_radius_m": "--vehicle-radius", "keep_out_m": "--keep-out",
+            "tables": "--tables", "speed_mps": "--gap-width", "gap_along_m": "--gap-width"}.get(field_, field_)
 
 
 def main(args=None, prog_name: str = "asmpc-experiment"):

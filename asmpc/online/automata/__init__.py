@@ -3,6 +3,8 @@
 - :mod:`~asmpc.online.automata.main`: Fig. 6.3, the main system automaton;
 - :mod:`~asmpc.online.automata.supervisor`: Fig. 6.4, the system supervisor (+ Explore mode);
 - :mod:`~asmpc.online.automata.collision_avoidance`: Fig. 6.6, the obstacle collision-avoidance manager;
+- :mod:`~asmpc.online.automata.formation_pattern`: Fig. 6.9(c), the formation-pattern automaton
+  (triangle -> line -> triangle; flown by :mod:`asmpc.formation.passage`);
 - :mod:`~asmpc.online.automata.context`: what their guards read, and the SPEC §8 rules;
 - :mod:`~asmpc.online.automata.system`: the three run together, with a joint transition log.
 
