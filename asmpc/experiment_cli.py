@@ -126,7 +126,7 @@ def _fc_text(r: dict) -> str:
               f"AS-MPC: {a['steps_note']}; conventional: {c['steps_note']}",
               f"CM units: conventional {c['CM_units']}; AS-MPC {a['CM_units']} (CM_velocity {a['CM_velocity']:.3f})",
               f"AS-MPC vehicles: min separation {a['min_separation_m']:.2f} m, {a['vehicle_collisions']} collisions "
-              f"(< 0.3 m), {a['fallbacks']} fallback decisions",
+              f"(< {a['collision_m']:g} m), {a['fallbacks']} fallback decisions",
               "must show (FM within 2x at >= 10x lower per-step p50): "
               + ("holds" if cmp_["must_show"]["holds"] else
                  "does not hold (" + ", ".join(k for k in ("FM_within_2x", "step_p50_10x_lower")
@@ -162,33 +162,34 @@ def _positive(ctx, param, value):
               help="Extra one-way delay added to every packet [s] (beyond the window: late, discarded).")
 @click.option("--replan-s", type=float, default=0.5, show_default=True, callback=_positive,
               help="AS-MPC decides every this many seconds (rounded up to the clock T; at most the tables' Δ).")
-@click.option("--track-weight", type=click.FloatRange(0.0, 1e6), default=5.0, show_default=True,
-              help="AS-MPC attractor weight of the own slot at t+Δ [cost units (s) / m^2].")
-@click.option("--formation-weight", type=click.FloatRange(0.0, 1e6), default=20.0, show_default=True,
-              help="AS-MPC attractor weight of each neighbour-relative slot at t+Δ [cost units (s) / m^2].")
+@click.option("--track-weight", type=click.FloatRange(0.0, 1e6), default=None,
+              help="AS-MPC attractor weight of the own slot at t+Δ [cost units (s) / m^2]. Default 5 for "
+                   "unicycle tables, 2 for LAUV tables (asmpc.formation.LAUV_FORMATION).")
+@click.option("--formation-weight", type=click.FloatRange(0.0, 1e6), default=None,
+              help="AS-MPC attractor weight of each neighbour-relative slot at t+Δ [cost units (s) / m^2]. "
+                   "Default 20 (unicycle), 2 (LAUV).")
+@click.option("--lead-s", type=float, default=None, callback=_positive,
+              help="The V target is the slot at t + Δ + this [s]. Default 4 (unicycle), 8 (LAUV).")
 @click.option("--prediction", type=click.Choice(["intent", "model"]), default="intent", show_default=True,
               help="How a neighbour is predicted to t+Δ: towards its communicated plan end, or by the unicycle "
                    "model with its control held.")
 @click.option("--formulation", type=click.Choice(["condensed", "sparse"]), default="condensed", show_default=True,
               help="The conventional MPC's QP formulation.")
 def formation_compare_cmd(as_json, runs, seed, tables_path, scenario_path, situation, noise_mean, noise_var, loss,
-                          extra_delay_s, replan_s, track_weight, formation_weight, prediction, formulation):
+                          extra_delay_s, replan_s, track_weight, formation_weight, lead_s, prediction, formulation):
     """Conventional MPC (OSQP every T) vs AS-MPC (Controller.step every replan period) on the same
-    2-vehicle formation, comms situation and noise draws: TM, FM, CM and step times of each."""
+    2-vehicle formation, comms situation and noise draws: TM, FM, CM and step times of each.
+
+    Unicycle tables fly Table 4.2's scenario slowed to 0.5 m/s; LAUV tables (build/lauv.h5) fly
+    two LAUVs 10 m apart at 1.3 m/s (asmpc.formation.lauv_scenario), unless --scenario is given."""
     import dataclasses
     import math
     from pathlib import Path
 
     from asmpc.baselines.experiment import situation_comms
-    from asmpc.formation import AsmpcFormationConfig, compare_scenario, formation_compare
+    from asmpc.formation import LAUV_FORMATION, AsmpcFormationConfig, compare_scenario, formation_compare, lauv_scenario
     if not math.isfinite(noise_mean) or abs(noise_mean) > 10:
         _fail("--noise-mean", f"must be a finite number in [-10, 10] m/s, got {noise_mean!r}")
-    sc = compare_scenario()
-    if scenario_path is not None:
-        try:
-            sc = load_scenario(scenario_path)
-        except ScenarioError as exc:
-            _fail("--scenario", str(exc))
     if not Path(tables_path).is_file():
         _fail("--tables", f"no such file: {tables_path} (build it: asmpc-build examples/unicycle.toml -o {tables_path})")
     from asmpc.online import load_tables
@@ -196,12 +197,20 @@ def formation_compare_cmd(as_json, runs, seed, tables_path, scenario_path, situa
         tables = load_tables(tables_path)
     except Exception as exc:                     # an artifact that does not load: bad input, not a crash
         _fail("--tables", f"cannot load {tables_path}: {exc}")
-    if tables.model_name != "unicycle":
-        _fail("--tables", f"AS-MPC formations fly unicycles only for now; {tables_path} holds {tables.model_name!r}")
+    unicycle = tables.model_name == "unicycle"
+    sc = compare_scenario() if unicycle else lauv_scenario()
+    if scenario_path is not None:
+        try:
+            sc = load_scenario(scenario_path)
+        except ScenarioError as exc:
+            _fail("--scenario", str(exc))
     if replan_s > tables.delta_s + 1e-9:
         _fail("--replan-s", f"{replan_s:g} s is longer than the tables' horizon Δ = {tables.delta_s:g} s")
-    cfg = AsmpcFormationConfig(replan_s=replan_s, track_weight=track_weight, formation_weight=formation_weight,
-                               prediction=prediction)
+    base = AsmpcFormationConfig() if unicycle else LAUV_FORMATION
+    cfg = dataclasses.replace(base, replan_s=replan_s, prediction=prediction,
+                              track_weight=base.track_weight if track_weight is None else track_weight,
+                              formation_weight=base.formation_weight if formation_weight is None else formation_weight,
+                              lead_s=base.lead_s if lead_s is None else lead_s)
     cc = dataclasses.replace(situation_comms(situation), loss_prob=loss, extra_delay_s=extra_delay_s)
     try:
         from asmpc.formation import check_reference_feasible

@@ -176,3 +176,16 @@ def test_a_reference_the_lauv_cannot_hold_is_refused(lauv_tables):
         check_reference_feasible(compare_scenario(), lauv_tables)          # 0.5 m/s: below the LAUV's 0.92
     with pytest.raises(ScenarioError, match="lauv's steady-state 1.8.* m/s maximum"):
         check_reference_feasible(lauv_scenario(amplitude_m=30.0, period_s=30.0, speed_mps=1.2), lauv_tables)
+
+
+def test_formation_compare_cli_flies_lauv_tables_with_the_lauv_defaults(lauv_tables):
+    r = subprocess.run([sys.executable, "-m", "asmpc", "experiment", "formation-compare", "--tables",
+                        str(lauv_tables.path), "--runs", "1", "--json", "--noise-var", "0.005"],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    js = json.loads(r.stdout)
+    a = js["asmpc"]
+    assert a["weights"] == {"track_weight": 2.0, "formation_weight": 2.0, "lead_s": 8.0}
+    assert "CM_propeller" in a and "CM_rudder" in a and "CM_turn_rate" not in a
+    assert a["collision_m"] == 2.0 and a["vehicle_collisions"] == 0 and a["fallbacks"] == 0
+    assert js["scenario"]["speed_mps"] == 1.3 and js["scenario"]["duration_s"] == 120.0   # lauv_scenario

@@ -154,8 +154,8 @@ def check_reference_feasible(sc: FormationScenario, tables, slack: float = 0.9) 
 def run_asmpc_formation(sc: FormationScenario, comms: CommsConfig, noise_mean: float, noise_var: float,
                         seed: int, run: int = 0, *, tables, cfg: AsmpcFormationConfig | None = None,
                         controllers=None, record: bool = False, start_offsets=None) -> dict:
-    """One closed-loop AS-MPC formation run (module doc); returns {TM, FM, CM, CM_turn_rate,
-    CM_speed, CM_velocity, C, step_us [...], decisions, statuses, min_separation_m,
+    """One closed-loop AS-MPC formation run (module doc); returns {TM, FM, CM, CM_<control> per
+    control (unicycle: CM_turn_rate, CM_speed; LAUV: CM_propeller, CM_rudder), CM_velocity, C, step_us [...], decisions, statuses, min_separation_m,
     vehicle_collisions, obstacle_collisions, channel[, trajectories]}. Noise and channel draws are
     the baseline's (Generator([seed, run]) and Generator([seed, run, 1])). ``controllers``: one
     Controller per vehicle to reuse (reset here), else built on ``tables``. ``start_offsets``:
@@ -336,8 +336,10 @@ def run_asmpc_formation(sc: FormationScenario, comms: CommsConfig, noise_mean: f
     edges = sc.edge_index
     offs = np.stack([sc.offset(times, i, j) for i, j in edges], 1)
     out = {"TM": tracking_metric(pos_log, ref, T), "FM": formation_metric(pos_log, edges, offs, T),
-           "CM": control_effort(u_log, T), "CM_turn_rate": control_effort(u_log[..., :1], T),
-           "CM_speed": control_effort(u_log[..., 1:], T), "CM_velocity": control_effort(vel_log, T),
+           "CM": control_effort(u_log, T), "CM_velocity": control_effort(vel_log, T),
+           # per control, by the tables' control names (unicycle: CM_turn_rate, CM_speed as before)
+           **{f"CM_{name}": control_effort(u_log[..., k:k + 1], T)
+              for k, name in enumerate(tuple(getattr(tables, "control_names", ("turn_rate", "speed")))[:2])},
            "C": run_cost(pos_log, ref, vel_log, edges, offs, T, sc.q * np.eye(2), sc.r * np.eye(2),
                          sc.l * np.eye(2)),
            "step_us": step_us, "decisions": decisions, "fallbacks": fallbacks, "statuses": statuses,

@@ -103,10 +103,13 @@ def formation_compare(sc: FormationScenario, tables, comms: CommsConfig | str = 
     conv["qp_failures"] = int(sum(r["qp_failures"] for r in conv_runs))
     conv["steps_note"] = f"one OSQP solve per vehicle every T = {sc.T_s:g} s"
     asm = _summary(as_runs, as_us, sum(r["decisions"] for r in as_runs) / (runs * sc.duration_s))
-    for k in ("CM_turn_rate", "CM_speed", "CM_velocity"):
+    for k in [k for k in as_runs[0] if k.startswith("CM_")]:
         asm[k] = float(np.mean([r[k] for r in as_runs]))
-    asm["CM_units"] = ("CM: the unicycle's controls (turn rate [rad/s], speed [m/s]) in the baseline's formula "
-                       "(mixed units, not comparable 1:1); CM_velocity: the commanded world velocity [m/s·√s]")
+    names = tuple(getattr(tables, "control_names", ("turn_rate", "speed")))
+    asm["CM_units"] = (f"CM: the {tables.model_name}'s controls ({', '.join(names)}) in the baseline's formula "
+                       "(mixed units, not comparable 1:1); CM_velocity: the world velocity flown [m/s·√s] "
+                       "(unicycle: commanded; AUV: its surge)")
+    asm["collision_m"] = cfg.collision_m
     asm["replan_s"] = as_runs[0]["replan_s"]
     asm["steps_note"] = f"one Controller.step per vehicle every {asm['replan_s']:g} s"
     asm["fallbacks"] = int(sum(r["fallbacks"] for r in as_runs))
