@@ -6,13 +6,18 @@ measured with the metrics of :mod:`asmpc.baselines.metrics` beside the conventio
 - :mod:`.drift`: the disturbance of the Ch. 4 experiments applied to a kinematic plant, and the
   Kalman filter that estimates position and drift;
 - :mod:`.asmpc_formation`: the closed loop (:func:`run_asmpc_formation`);
-- :mod:`.compare`: conventional MPC vs AS-MPC on one scenario (``asmpc-experiment formation-compare``).
+- :mod:`.compare`: conventional MPC vs AS-MPC on one scenario (``asmpc-experiment formation-compare``);
+- :mod:`.patterns`: triangle and line slots and the staggered switch between them;
+- :mod:`.passage`: three vehicles through a narrow gap on the Fig. 6.9c pattern automaton
+  (``asmpc-experiment formation-passage``).
 
 docs/formations.md, "AS-MPC formations", has the choices and the measured comparison.
 """
 
 from asmpc.formation.asmpc_formation import AsmpcFormationConfig, run_asmpc_formation, check_reference_feasible
 from asmpc.formation.compare import LAUV_FORMATION, compare_scenario, formation_compare, lauv_scenario
+from asmpc.formation.passage import PassageConfig, PassageScenario, passage_experiment, run_passage
 
 __all__ = ["AsmpcFormationConfig", "run_asmpc_formation", "check_reference_feasible", "compare_scenario",
-           "formation_compare", "lauv_scenario", "LAUV_FORMATION"]
+           "formation_compare", "lauv_scenario", "LAUV_FORMATION", "PassageConfig", "PassageScenario",
+           "passage_experiment", "run_passage"]
