@@ -1,66 +1,18 @@
 """Issue 11's budget: sweeps processed off the control loop (asmpc/onboard/sweeps.py).
 
 The control side's manager never sweeps: it adopts the sensor side's snapshots. Whole missions
-flown that way (the snapshot pickled, as across a process boundary) must be the missions flown
-with one manager; the real child process must give the same snapshots, report a sweep that
-raises without raising, and stop cleanly."""
+flown that way ([sensor] sweeps = "process") must be the missions flown with one manager; the
+child process must give the snapshots of a local manager, report a sweep that raises without
+raising, and stop cleanly."""
 
 from __future__ import annotations
 
 import math
-import pickle
 
 import numpy as np
 import pytest
 
 from tests.conftest import EXAMPLES
-
-
-def _split_sweep(monkeypatch):
-    """Patch ObstacleManager.sweep: a sensor-side twin takes the sweep, the manager itself only
-    adopts the twin's snapshot after a pickle round trip."""
-    from asmpc.online import obstacle_manager as om
-    from asmpc.onboard.sweeps import SensorSide, adopt
-    original = om.ObstacleManager.sweep
-    twins = {}
-
-    def sweep(self, returns, pose, t):
-        if getattr(self, "_twin", False):                  # the sensor side sweeps for real
-            return original(self, returns, pose, t)
-        twin = twins.get(id(self))
-        if twin is None:
-            twin = twins[id(self)] = SensorSide(self.config)
-            twin.manager._twin = True
-        adopt(self, pickle.loads(pickle.dumps(twin.sweep(returns, pose, t))))
-    monkeypatch.setattr(om.ObstacleManager, "sweep", sweep)
-    return twins
-
-
-def _fly(tables, cfg, name):
-    from asmpc.config import load_scenario_config
-    from asmpc.online import Controller
-    from asmpc.sim import run_mission
-    sc = load_scenario_config(EXAMPLES / f"{name}.toml")
-    res = run_mission(Controller(tables, budget_us=1e7), cfg.model, cfg.cost, sc)   # no budget cuts: exact replay
-    js = res.to_json_dict()
-    return res, js
-
-
-@pytest.mark.parametrize("name", ["fig6_12_e", "fig6_10_a", "no_passage"])
-def test_a_mission_with_the_sweeps_split_off_is_the_same_mission(default_build, default_config, monkeypatch, name):
-    from asmpc.online import load_tables
-    tables = load_tables(default_build.path)
-    one, js1 = _fly(tables, default_config, name)
-    twins = _split_sweep(monkeypatch)
-    two, js2 = _fly(tables, default_config, name)
-    assert twins, "the split path was not taken"
-    assert js1["final_mode"] == js2["final_mode"]
-    assert js1["transitions"] == js2["transitions"]
-    assert set(one.log) == set(two.log)
-    for k in one.log:                                      # every sample of the flown run
-        np.testing.assert_array_equal(np.asarray(one.log[k]), np.asarray(two.log[k]), err_msg=k)
-    assert one.steps == two.steps and js1["min_clearance_m"] == js2["min_clearance_m"]
-    assert one.hybrid["crossovers"] == two.hybrid["crossovers"] and one.hybrid["crossover_steps"] == two.hybrid["crossover_steps"]
 
 
 def _sweeps(n=12):
@@ -154,20 +106,24 @@ def test_a_sweep_that_raises_in_the_child_is_reported_and_the_child_goes_on():
     assert proc.latest() is None
 
 
-def test_sensor_sweeps_process_flies_the_same_mission_and_reports_its_times(default_build, default_config):
-    """[sensor] sweeps = "process" (the engine's own path, no patching): the same mission as
-    inline, the adoption timed, the step given the decision's time left."""
+@pytest.mark.parametrize("name", ["fig6_10_a", "no_passage"])
+def test_sensor_sweeps_process_flies_the_same_mission_and_reports_its_times(default_build, default_config, name):
+    """[sensor] sweeps = "process": the sweeps in a child interpreter, this side only adopting
+    their snapshots (pickled across the process boundary) is the same mission as inline, sample
+    for sample (fig6_10_a: a gap and a crossover; no_passage: the abort); the adoption timed."""
     import dataclasses
     from asmpc.config import load_scenario_config
     from asmpc.online import Controller, load_tables
     from asmpc.sim import run_mission
     tables = load_tables(default_build.path)
-    sc = load_scenario_config(EXAMPLES / "fig6_10_a.toml")
+    sc = load_scenario_config(EXAMPLES / f"{name}.toml")
     one = run_mission(Controller(tables, budget_us=1e7), default_config.model, default_config.cost, sc)
     sc2 = dataclasses.replace(sc, sensor={**sc.sensor, "sweeps": "process"})
     two = run_mission(Controller(tables, budget_us=1e7), default_config.model, default_config.cost, sc2)
     j1, j2 = one.to_json_dict(), two.to_json_dict()
-    assert j1["transitions"] == j2["transitions"] and j1["final_mode"] == j2["final_mode"] == "destination_reached"
+    assert j1["transitions"] == j2["transitions"] and j1["final_mode"] == j2["final_mode"]
+    assert j1["final_mode"] == ("mission_aborted" if name == "no_passage" else "destination_reached")
+    assert one.hybrid["crossovers"] == two.hybrid["crossovers"]
     for k in one.log:
         np.testing.assert_array_equal(np.asarray(one.log[k]), np.asarray(two.log[k]), err_msg=k)
     h = two.hybrid
