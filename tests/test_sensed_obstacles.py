@@ -84,9 +84,9 @@ def test_mission_with_unmapped_obstacles_sees_only_the_sensor(small_tables):
     seen = []
 
     class Spy(Controller):
-        def step(self, state, target, obstacles=(), current=None):
+        def step(self, state, target, obstacles=(), current=None, **kw):   # contours=, budget_us= from the engine
             seen.append(list(obstacles))
-            return super().step(state, target, obstacles, current)
+            return super().step(state, target, obstacles, current, **kw)
 
     res = run_mission(Spy(tb, budget_us=1e7), model, cost, sc)
     js = res.to_json_dict()

@@ -11,7 +11,8 @@ of one full sweep of the forward range sensor, world points [m]):
    could not fly through: such a gap is closed by construction (the fitted circle covers both
    obstacles);
 2. each contour becomes a circle (:func:`~asmpc.online.contour_circles.contour_circle`, grown
-   by ``pad_m``): what the step masks and what the detour cost goes around; a contour that is
+   by ``pad_m``, which holds the range noise, and further only to contain every return): what
+   the step masks and what the detour cost goes around; a contour that is
    no circle is masked as a chain, and where the points at one of its ends are an arc, that
    arc's circle is masked too (the flank of an obstacle whose far side the sensor has not seen:
    a vehicle rounding the end of the chain would otherwise meet the rest of that obstacle);
@@ -36,7 +37,11 @@ of one full sweep of the forward range sensor, world points [m]):
      formula as written does not involve the gap's width (docs/hybrid.md). A side is the
      contour's circle, or for a chain the arc circle of its points near the facing extreme (the
      obstacle at that end, unseen flank included), else the chain's enclosing circle. Its
-     crossover point is the middle of the two facing extremes;
+     crossover point is the middle of the gap on the line between the two sides' centres (half
+     the gap from each), and the point flown to lies beyond it, max(d_s, margin) + the
+     controller's target tolerance (``target_tolerance_m``; default 2 max(d_s, margin)) along
+     the normal of that line away from the vehicle, when that point is clear: reaching the
+     controller's target set then means having gone through;
    * an outer crossover point closer than margin + d_s to another contour's solid (a gap's
      middle: closer than max(d_s, margin)), or one outside the
      mission's operating area (``[mission] area_m``) when one is given, is dropped.
@@ -56,7 +61,9 @@ obstacle beside or behind the vehicle, seen from the moving vehicle, swing while
 learned about it, and new obstacles keep coming into view far ahead. ``crossover_points`` is
 the number of usable candidates: those of the latest sweep with a contour in view, and those of
 the sweeps of the last 3 T_rd not replaced since and still usable (the thesis fixes crossover
-points for 3 T_rd; a vehicle turning in Explore loses part of a wide obstacle from its view);
+points for 3 T_rd; a vehicle turning in Explore loses part of a wide obstacle from its view) —
+a gap for as long as its middle keeps max(d_s, margin) from every contour (a vehicle lining up
+with a gap sees it obliquely or not at all); less the points given up (below);
 while avoiding (Update Obs. Contour) the chosen crossover point counts as one more as long as
 it keeps max(d_s, margin) from every contour, so that an obstacle passing out of the aperture
 is not taken for one without crossover points; and an
@@ -69,7 +76,10 @@ from c to the target (or cpm |target − c| where V is not known), cpm the table
 The choice is kept while the point stays usable, unless another is cheaper by more than 10 %
 (no chattering between two near-equal sides). It is the controller's target until the straight
 line from the vehicle to the mission target clears every circle by the margin, or the vehicle
-is within d_s of it.
+is within d_s of it. A point not reached within GIVE_UP_FACTOR x its straight-line time (cost
+per metre x distance from where it was first chosen) + GIVE_UP_HORIZONS x Δ — one clock per
+point, kept when the choice goes back to it — is given up for the mission (``given_up``): the
+next cheapest is flown, and with none left the reading has no crossover point (abort).
 
 Numpy and the standard library only (the runtime's dependency rule); nothing raises on
 malformed returns (non-finite points are skipped).
@@ -91,6 +101,12 @@ from asmpc.online.passage import safe_passage
 MEMORY_SWEEPS = 3
 #: another candidate must be cheaper by this fraction to replace the chosen crossover point
 SWITCH_FRACTION = 0.10
+#: a crossover point not reached within GIVE_UP_FACTOR x the straight-line time to it (cost per
+#: metre x distance, from where it was chosen) plus GIVE_UP_HORIZONS x Δ is given up for the mission
+GIVE_UP_FACTOR = 2.0
+GIVE_UP_HORIZONS = 4.0
+#: remembered crossover points at most (gaps are remembered while they stay clear)
+MAX_GAPS = 64
 
 
 #: a contour is masked as its circle when it fits one (within the config's rms residual) of at
@@ -128,6 +144,7 @@ class Crossover(NamedTuple):
     point: tuple
     kind: str
     contours: tuple
+    through: Optional[tuple] = None   # a gap's: the point flown to, beyond its neck (None: ``point``)
 
 
 @dataclass(frozen=True)
@@ -137,7 +154,9 @@ class ManagerConfig:
     margin [m], ``pad_m`` the growth of fitted circles [m], ``aperture_rad`` the sensor's
     half-aperture [rad], ``rays`` its beams per sweep and ``max_range_m`` its range [m], ``area`` the operating area (x_min, x_max, y_min, y_max) [m] or None, ``arc_residual_m`` the rms residual within which a contour counts as an arc of its fitted
     circle [m] (set it above the range noise), ``link_m`` the clustering distance
-    [m] (None: 2 max(d_s, margin)), ``resolution_m`` the contour map's cell [m]."""
+    [m] (None: 2 max(d_s, margin)), ``resolution_m`` the contour map's cell [m],
+    ``target_tolerance_m`` the controller's target position tolerance [m] (a gap's point flown
+    to is pushed through by max(d_s, margin) + this; None: 2 max(d_s, margin))."""
 
     T_rd_s: float
     delta_s: float
@@ -151,10 +170,17 @@ class ManagerConfig:
     arc_residual_m: float = 0.05
     link_m: Optional[float] = None
     resolution_m: float = 0.1
+    target_tolerance_m: Optional[float] = None
 
     @property
     def link(self) -> float:
         return float(self.link_m) if self.link_m else max(2.0 * self.keep_m, 0.3)
+
+    @property
+    def through_tolerance_m(self) -> float:
+        """The controller's target tolerance [m] a gap's point is pushed through by, beyond
+        max(d_s, margin) (None: 2 max(d_s, margin))."""
+        return float(self.target_tolerance_m) if self.target_tolerance_m is not None else 2.0 * self.keep_m
 
     @property
     def keep_m(self) -> float:
@@ -182,6 +208,9 @@ class ObstacleManager:
         self._detected = False
         self._place = None
         self.chosen: Optional[Crossover] = None
+        self._chosen_at: Optional[tuple] = None   # (t_s, deadline_s) of the chosen point's attempt
+        self.given_up: list = []             # (t_s, x, y, kind) of the crossover points given up
+        self._attempts: list = []            # (t_s, x, y, deadline_s) of every point chosen so far
         self.choices: list = []              # (t_s, x, y, kind) each time a crossover point is chosen
         self._v_cache: dict = {}             # (candidate x, y, target x, y) -> V from the candidate
         self._chain_pts = np.zeros((0, 2))   # every chain contour's points, for the clearance tests
@@ -300,8 +329,14 @@ class ObstacleManager:
         (the thesis fixes the crossover points for 3 T_rd)."""
         c = self.config
         link = c.link
-        old = [(ts, x) for ts, x in self._memory if t - ts <= MEMORY_SWEEPS * c.T_rd_s + 1e-9 and
+        old = [(ts, x) for ts, x in self._memory
+               if (x.kind == "gap" or t - ts <= MEMORY_SWEEPS * c.T_rd_s + 1e-9) and
                all(math.hypot(x.point[0] - f.point[0], x.point[1] - f.point[1]) >= link for f in fresh)]
+        # a gap that passed the test stays a crossover point while its middle keeps max(d_s,
+        # margin) from every contour (both sides as the map now has them: the gap is still wider
+        # than 2 max(d_s, margin) there): the vehicle lining up with it sees it obliquely or not
+        # at all, and would otherwise lose it after 3 T_rd
+        old = [(ts, x) for ts, x in old if x.kind != "gap" or self._clear(x.point, c.keep_m)][-MAX_GAPS:]
         self._memory = old + [(float(t), f) for f in fresh]
         return list(fresh) + [x for _, x in old if self._clear(x.point, c.keep_m)]
 
@@ -323,7 +358,7 @@ class ObstacleManager:
             beyond = math.hypot(fit[0] - vx, fit[1] - vy) > math.hypot(cen[0] - vx, cen[1] - vy)
             if beyond or _arc_span(pts, fit) >= MIN_ARC_SPAN_RAD:
                 reach = float(np.max(np.hypot(pts[:, 0] - fit[0], pts[:, 1] - fit[1])))
-                return Shape("circle", (fit[0], fit[1], max(fit[2], reach) + pad), pts, contour)
+                return Shape("circle", (fit[0], fit[1], max(fit[2] + pad, reach)), pts, contour)
         enc = contour_circle(pts, pose, pad_m=pad)
         return None if enc is None else Shape("chain", enc, pts, contour)
 
@@ -354,7 +389,7 @@ class ObstacleManager:
         fit = fit_circle(near) if len(near) >= 5 else None
         if fit is not None and fit[2] <= MAX_ARC_RADIUS_M and arc_residual(near, fit) <= c.arc_residual_m:
             reach = float(np.max(np.hypot(near[:, 0] - fit[0], near[:, 1] - fit[1])))
-            return fit[0], fit[1], max(fit[2], reach) + c.pad_m
+            return fit[0], fit[1], max(fit[2] + c.pad_m, reach)
         return sh.circle
 
     def _usable(self, view, pose, bear, rng) -> list:
@@ -369,10 +404,16 @@ class ObstacleManager:
         for (sa, _, _), (sb, _, _) in zip(view[:-1], view[1:]):
             ea, eb = sa.contour.left, sb.contour.right          # the extremes facing the gap
             (ax, ay, ra), (bx, by, rb) = self._side(sa, ea), self._side(sb, eb)
-            gap = math.hypot(bx - ax, by - ay) - ra - rb
+            dab = math.hypot(bx - ax, by - ay)
+            gap = dab - ra - rb
             if gap <= 2.0 * c.keep_m:
                 continue
-            mx, my = (ea[0] + eb[0]) / 2.0, (ea[1] + eb[1]) / 2.0
+            # the gap's middle on the line of centres (Fig. 6.7's C1C2): half the gap from each
+            # side. The middle of the two facing extremes is not: seen obliquely, one extreme
+            # lies on the near flank of its obstacle and the other on the far one, and their
+            # middle can come closer than the keep distance to a side
+            f = (ra + 0.5 * gap) / dab
+            mx, my = ax + f * (bx - ax), ay + f * (by - ay)
             ca, cb = (ax, ay), (bx, by)
             # obstacle 1 is the nearer one; P_L what the range finder sees through the gap
             near_a = math.hypot(ca[0] - pv[0], ca[1] - pv[1]) <= math.hypot(cb[0] - pv[0], cb[1] - pv[1])
@@ -390,7 +431,16 @@ class ObstacleManager:
             except ValueError:
                 ok = False
             if ok:
-                out.append(Crossover((mx, my), "gap", (sa, sb)))
+                # flown to: beyond the neck, along the normal of C1C2 away from the vehicle, by
+                # max(d_s, margin) + the controller's target tolerance, so that reaching the
+                # controller's target set means having gone through (the middle itself is
+                # "reached" from the mouth of the gap, at any heading, sliding along the wall)
+                nx_, ny_ = -(by - ay) / dab, (bx - ax) / dab
+                if nx_ * (mx - pv[0]) + ny_ * (my - pv[1]) < 0.0:
+                    nx_, ny_ = -nx_, -ny_
+                push = c.keep_m + c.through_tolerance_m
+                thr = (mx + push * nx_, my + push * ny_)
+                out.append(Crossover((mx, my), "gap", (sa, sb), thr if self._clear(thr, c.keep_m) else None))
         last, _, left_edge = view[-1]
         if not left_edge:
             out.append(Crossover(self._aside(last.contour.left, pv, 1.0, grow + c.pad_m + c.resolution_m), "left", (last,)))
@@ -434,11 +484,11 @@ class ObstacleManager:
             if place == "read_contour":
                 self._read_since = float(t)
             if place == "no_obstacle_in_range":
-                self._detected, self._read_since, self.chosen = False, None, None
+                self._detected, self._read_since, self.chosen, self._chosen_at = False, None, None, None
             self._place = place
         in_range = (t - self._first_seen) if self._present and self._first_seen is not None else 0.0
         clear = 0.0 if self._present else (t - self._last_seen if self._last_seen is not None else t)
-        n = len(self.candidates)
+        n = sum(not self._banned(x.point) for x in self.candidates)
         if position is not None and target is not None and \
                 self._line_clear(float(position[0]), float(position[1]), float(target[0]), float(target[1]), c.keep_m):
             n += 1
@@ -469,7 +519,16 @@ class ObstacleManager:
         if self._line_clear(px, py, tx, ty):
             return None
         best, best_j, kept_j = None, math.inf, math.inf
+        if self.chosen is not None and self._chosen_at is not None and math.isfinite(t) and \
+                t > self._chosen_at[1]:
+            # not reached in time (a gap the vehicle cannot line up with, a side it keeps
+            # circling): given up, and the next cheapest point is tried
+            self.given_up.append((float(t), float(self.chosen.point[0]), float(self.chosen.point[1]),
+                                  self.chosen.kind))
+            self.chosen = self._chosen_at = None
         for cand in self.candidates:
+            if self._banned(cand.point):
+                continue
             j = self._cost(cand.point, px, py, tx, ty, cost, cost_per_m)
             if j < best_j:
                 best, best_j = cand, j
@@ -484,12 +543,31 @@ class ObstacleManager:
         elif self.chosen is not None and math.isfinite(kept_j) and kept_j <= (1.0 + SWITCH_FRACTION) * best_j:
             self.chosen = kept
         else:
+            if self.chosen is None or math.hypot(best.point[0] - self.chosen.point[0],
+                                                 best.point[1] - self.chosen.point[1]) >= c.link:
+                # the attempt's deadline: that of an earlier attempt at this point (within the
+                # link distance) when there was one, so that switching back and forth between
+                # two points does not restart it
+                prior = [a for a in self._attempts if math.hypot(best.point[0] - a[1], best.point[1] - a[2]) < c.link]
+                if prior:
+                    self._chosen_at = (prior[0][0], prior[0][3])
+                else:
+                    d = math.hypot(best.point[0] - px, best.point[1] - py)
+                    t0 = float(t) if math.isfinite(t) else 0.0
+                    self._chosen_at = (t0, t0 + GIVE_UP_FACTOR * cost_per_m * d + GIVE_UP_HORIZONS * c.delta_s)
+                    self._attempts.append((t0, float(best.point[0]), float(best.point[1]), self._chosen_at[1]))
             self.chosen = best
             self.choices.append((float(t), float(best.point[0]), float(best.point[1]), best.kind))
-        p = self.chosen.point
+        p = self.chosen.through or self.chosen.point
         if math.hypot(p[0] - px, p[1] - py) <= c.safety_distance_m:
+            self._chosen_at = None                # reached: never given up
             return None
         return p
+
+    def _banned(self, p) -> bool:
+        """Whether ``p`` lies within the link distance of a crossover point given up."""
+        link = self.config.link
+        return any(math.hypot(p[0] - x, p[1] - y) < link for _, x, y, _ in self.given_up)
 
     def _cost(self, p, px, py, tx, ty, cost, cpm) -> float:
         key = (p[0], p[1], tx, ty)
