@@ -93,3 +93,13 @@ def test_finite_horizon_config_errors(default_config_text):
     with pytest.raises(ConfigError, match=r"value\.dt_s = 0\.3: expected a divisor"):
         load_vehicle_config("v.toml", text=edit_toml(default_config_text, dt_s="0.3").replace(
             "tolerance = 1e-6", "tolerance = 1e-6\nhorizon_s = 4.0"))
+
+
+def test_values_on_v_t_tables_is_value_at_the_full_horizon(vt_tables):
+    ctl = Controller(vt_tables, budget_us=1e7)
+    rng = np.random.default_rng(2)
+    S = np.column_stack([rng.uniform(-9, 9, 60), rng.uniform(-9, 9, 60), rng.uniform(-4, 4, 60)])
+    one = np.array([ctl.value(s, (0.5, -0.5, 0.3)) for s in S])
+    many = ctl.values(S, (0.5, -0.5, 0.3))
+    assert np.array_equal(np.isnan(one), np.isnan(many)) and np.isfinite(one).sum() > 10
+    np.testing.assert_array_equal(one[np.isfinite(one)], many[np.isfinite(many)])

@@ -140,3 +140,31 @@ def test_sensor_sweeps_must_be_inline_or_process(tmp_path):
     with pytest.raises(ConfigError, match="sweeps"):
         load_scenario_config(tmp_path / "s.toml")
     assert load_scenario_config(EXAMPLES / "fig6_12_e.toml").sensor["sweeps"] == "inline"
+
+
+def test_the_crossover_choice_with_batched_values_is_the_same_choice():
+    """crossover_target(costs=): the new candidates' V in one call (Controller.values), the same
+    point as one cost() call per candidate; a costs() that raises falls back to cost()."""
+    from asmpc.online.obstacle_manager import ObstacleManager
+    cfg = _config()
+    a, b, c = ObstacleManager(cfg), ObstacleManager(cfg), ObstacleManager(cfg)
+    V = lambda p: math.hypot(10.0 - p[0], 0.3 - p[1]) * (1.0 + 0.1 * p[1])
+    calls = []
+
+    def costs(points):
+        calls.append(len(points))
+        return [V(p) for p in points]
+
+    def broken(points):
+        raise RuntimeError("no table")
+    chosen = 0
+    for returns, pose, t in _sweeps():
+        for m in (a, b, c):
+            m.sweep(returns, pose, t)
+            m.context(t, "update_contour" if t >= 2.0 else "no_obstacle_in_range", pose[:2], (10.0, 0.3))
+        pa = a.crossover_target(pose, (10.0, 0.3), V, 1.0, t)
+        pb = b.crossover_target(pose, (10.0, 0.3), V, 1.0, t, costs=costs)
+        pc = c.crossover_target(pose, (10.0, 0.3), V, 1.0, t, costs=broken)
+        assert pa == pb == pc
+        chosen += pa is not None
+    assert chosen > 0 and calls and max(calls) > 1          # several candidates weighed in one call

@@ -569,16 +569,17 @@ class Controller:
         """:meth:`value` for many states at once (k, n) towards one ``target``: one interpolation
         pass instead of k (a crossover choice weighs several candidate points: ~75 µs a
         :meth:`value` call, mostly the per-call interpolation set-up). NaN where a state is
-        invalid or outside the table; never raises (all NaN if ``target`` is bad). Infinite
-        horizon tables; for V_T use :meth:`value`."""
+        invalid or outside the table; never raises (all NaN if ``target`` is bad). Finite-horizon
+        tables: V_T at the full horizon, as :meth:`value`'s default."""
         try:
             S = np.asarray(states, dtype=float)
             if S.ndim == 1:
                 S = S.reshape(1, -1)
             out = np.full(len(S), math.nan)
             t = parse_pose(target)[0]
-            if t is None or S.ndim != 2 or S.shape[1] != self._n or self._value.V_T is not None or not len(S):
+            if t is None or S.ndim != 2 or S.shape[1] != self._n or not len(S):
                 return out
+            table = self._Vp if self._value.V_T is None else self._VTp[len(self._value.times_s) - 1]
             ix, iy, ipsi = self._pose_axes
             ct, st = math.cos(t[2]), math.sin(t[2])
             ok = np.isfinite(S).all(axis=1)
@@ -589,7 +590,7 @@ class Controller:
                 for i, lo, hi in self._grid_bounds._axes:
                     ok &= (Q[i] >= lo) & (Q[i] <= hi)
             if ok.any():
-                out[ok] = self._interp(self._Vp, np.ascontiguousarray(Q[:, ok]))
+                out[ok] = self._interp(table, np.ascontiguousarray(Q[:, ok]))
             return out
         except Exception:
             return np.full(len(np.atleast_2d(np.asarray(states, dtype=object))), math.nan)

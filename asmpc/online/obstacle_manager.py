@@ -89,7 +89,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, Iterable, NamedTuple, Optional
+from typing import Any, Callable, Iterable, NamedTuple, Optional
 
 import numpy as np
 
@@ -509,10 +509,12 @@ class ObstacleManager:
 
     # -- Collision Avoidance: the crossover point ---------------------------------------------------
     def crossover_target(self, position, target, cost: Callable[[tuple], float], cost_per_m: float,
-                         t: float = math.nan) -> Optional[tuple]:
+                         t: float = math.nan, costs: Optional[Callable[[list], Any]] = None) -> Optional[tuple]:
         """The point (x, y) [m] to fly to instead of ``target`` (x, y, ...) in Collision Avoidance
         mode, or None when the mission target itself is to be flown (module docstring).
-        ``cost(point)`` is V from that point to the target (NaN/inf where unknown)."""
+        ``cost(point)`` is V from that point to the target (NaN/inf where unknown); ``costs``
+        (optional) the same for a list of points at once (one interpolation pass for the new
+        candidates of a sweep: :meth:`asmpc.online.Controller.values`)."""
         c = self.config
         px, py = float(position[0]), float(position[1])
         tx, ty = float(target[0]), float(target[1])
@@ -526,6 +528,19 @@ class ObstacleManager:
             self.given_up.append((float(t), float(self.chosen.point[0]), float(self.chosen.point[1]),
                                   self.chosen.kind))
             self.chosen = self._chosen_at = None
+        if costs is not None:              # the candidates whose V is not cached, in one call
+            new = [cand.point for cand in self.candidates if not self._banned(cand.point)
+                   and (cand.point[0], cand.point[1], tx, ty) not in self._v_cache]
+            if new:
+                try:
+                    vals = [float(v) for v in costs(new)]
+                except Exception:          # fall back to cost() one by one below
+                    vals = []
+                if len(vals) == len(new):
+                    if len(self._v_cache) + len(new) > 256:
+                        self._v_cache.clear()
+                    for q, v in zip(new, vals):
+                        self._v_cache[(q[0], q[1], tx, ty)] = v
         for cand in self.candidates:
             if self._banned(cand.point):
                 continue

@@ -416,7 +416,14 @@ class Agent:
             s[self.ix], s[self.iy], s[self.ipsi] = px, py, psi
             # V of the tables the place flies (the automata ticked before the crossover choice)
             return self.hybrid.controller(self.default_controller).value(s, goal)
-        aim, circles, self.polylines = self.hybrid.decide(self.t, pose, goal, self.obstacles, value_at)
+
+        def values_at(q):
+            """V of many (x, y, ψ) rows, the rest of the state as sampled (one interpolation pass)."""
+            S = np.tile(np.asarray(sample, float), (len(q), 1))
+            S[:, self.ix], S[:, self.iy], S[:, self.ipsi] = q[:, 0], q[:, 1], q[:, 2]
+            ctl = self.hybrid.controller(self.default_controller)
+            return ctl.values(S, goal) if hasattr(ctl, "values") else [ctl.value(r, goal) for r in S]
+        aim, circles, self.polylines = self.hybrid.decide(self.t, pose, goal, self.obstacles, value_at, values_at)
         self._use_controller(self.hybrid.controller(self.default_controller))
         self.sensed = circles
         if aim is goal or tuple(aim) == goal:

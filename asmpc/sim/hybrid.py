@@ -111,10 +111,11 @@ class HybridRun:
         self._mark(0.0)
 
     # -- per decision ---------------------------------------------------------------------------------
-    def decide(self, t: float, pose, target, obstacles_true, value_at) -> tuple:
+    def decide(self, t: float, pose, target, obstacles_true, value_at, values_at=None) -> tuple:
         """(target for the controller (x, y, ψ), circles and contour polylines it is told) at time ``t`` [s] for the
         vehicle's true ``pose`` (x, y, ψ) and the mission ``target``; ``value_at(x, y, ψ)`` is V
-        from that pose to the mission target (NaN where unknown)."""
+        from that pose to the mission target (NaN where unknown); ``values_at`` (optional) the
+        same for an array of (x, y, ψ) rows at once."""
         self._goal = (float(target[0]), float(target[1]))
         self.sense(t, pose, obstacles_true)
         self._pos = (float(pose[0]), float(pose[1]))
@@ -126,7 +127,13 @@ class HybridRun:
 
             def cost(p):
                 return value_at(p[0], p[1], math.atan2(ty - p[1], tx - p[0]))
-            c = self.manager.crossover_target(pose, target, cost, self.cost_per_m, t)
+
+            costs = None
+            if values_at is not None:
+                def costs(points):
+                    q = np.array([(p[0], p[1], math.atan2(ty - p[1], tx - p[0])) for p in points], float)
+                    return values_at(q)
+            c = self.manager.crossover_target(pose, target, cost, self.cost_per_m, t, costs=costs)
             if c is not None:
                 out = (float(c[0]), float(c[1]), math.atan2(ty - c[1], tx - c[0]))
                 self.crossover_steps += 1
