@@ -70,6 +70,9 @@ def _sensor_warnings(sc, ctl) -> list:
         out.append("sensor.dropout_p = 1: the sensor never returns anything (the obstacles will not be seen)")
     if se.get("rays", 91) < 3:
         out.append(f"sensor.rays = {se['rays']}: fewer than 3 beams cannot outline an obstacle")
+    if se.get("sweeps", "inline") == "process" and not se.get("hybrid", True):
+        out.append('sensor.sweeps = "process" has no effect with sensor.hybrid = false (no obstacle manager '
+                   'runs: the sweeps are matched to circles in the loop)')
     reach = float(getattr(ctl, "_reach", 0.0)) + float(ctl.obstacle_margin_m)
     ds = se.get("safety_distance_m")
     need = reach + float(ctl.obstacle_margin_m if ds is None else ds)
@@ -304,6 +307,11 @@ def run_main(config, scenario, tables_path, as_json, plot, log_path, show_table,
         if not allow_config_mismatch:
             _fail(msg + ", or pass --allow-config-mismatch")
         click.echo(f"warning: {msg} (flying anyway: --allow-config-mismatch)", err=True)
+        want, have = dict(getattr(cfg, "place_tables", {}) or {}), dict(getattr(tables, "place_tables", {}) or {})
+        if want != have:                       # the tables' binding is what flies: say so plainly
+            click.echo(f"warning: [hybrid] tables: {config} binds {want or 'no place'}, {tables_path} binds "
+                       f"{have or 'no place'} (sets in the file: {sorted(getattr(tables, 'modes', {}) or {}) or 'none'});"
+                       f" the file's binding is flown", err=True)
     try:
         ctl = Controller(tables, budget_us=budget_us, **mode_kw)
     except (ValueError, MemoryError) as e:       # loaded, but its contents cannot be flown

@@ -16,9 +16,12 @@ Bad input exits 2 with a message naming the option; docs/formations.md has the c
 from __future__ import annotations
 
 import json
+import math
 import sys
 
 import click
+
+from asmpc._version import __version__
 
 from asmpc.baselines.experiment import NOISE_LEVELS, TABLES, THESIS, table_cells, trends
 from asmpc.baselines.scenario import FormationScenario, ScenarioError, load_scenario
@@ -88,9 +91,13 @@ def _run(table, as_json, runs, seed, workers, scenario_path, formulation):
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="asmpc-experiment")
 def cli():
     """Conventional-MPC formation experiments of thesis Ch. 4 (OSQP, Kalman filters, acoustic
-    channel). `asmpc-experiment COMMAND --help` for each."""
+    channel) and AS-MPC formations. `asmpc-experiment COMMAND --help` for each.
+
+    Exit codes: 0 done; 1 (formation-compare, formation-passage) an AS-MPC vehicle collided or a
+    passage run did not reach; 2 bad input (the option or file, key and reason on stderr)."""
 
 
 @cli.command("table-4.2")
@@ -135,9 +142,21 @@ def _fc_text(r: dict) -> str:
 
 
 def _positive(ctx, param, value):
-    if value is not None and not value > 0:
-        raise click.BadParameter("must be > 0")
+    if value is not None and not (value > 0 and math.isfinite(value)):
+        raise click.BadParameter(f"must be a finite number > 0, got {value!r}")
     return value
+
+
+def _finite(ctx, param, value):
+    """click's FloatRange lets NaN through (every comparison with it is false): refuse it, and inf."""
+    if value is not None and not math.isfinite(value):
+        raise click.BadParameter(f"must be a finite number, got {value!r}")
+    return value
+
+
+#: formation-compare: at most this many clock samples per run (duration_s / T_s): the runs keep
+#: per-sample logs, so a scenario of 1e9 s asked for ~600 GiB
+MAX_SAMPLES = 200_000
 
 
 @cli.command("formation-compare")
@@ -146,26 +165,29 @@ def _positive(ctx, param, value):
               help="Seeded runs of each controller (run r: noise from (seed, r), channel from (seed, r, 1)).")
 @click.option("--seed", type=click.IntRange(0, 2 ** 63 - 1), default=0, show_default=True, help="Base seed.")
 @click.option("--tables", "tables_path", type=click.Path(dir_okay=False), default="build/unicycle.h5",
-              show_default=True, help="AS-MPC tables of a unicycle (asmpc-build examples/unicycle.toml).")
+              show_default=True, help="AS-MPC tables: a unicycle (asmpc-build examples/unicycle.toml) or a "
+                                      "LAUV (examples/lauv.toml, examples/lauv_pose.toml).")
 @click.option("--scenario", "scenario_path", type=click.Path(dir_okay=False), default=None,
-              help="A .toml/.json formation scenario, flown as given by both controllers (its slots must suit a "
-                   "unicycle's speeds); default: the Table 4.2 scenario slowed to 0.5 m/s, period and duration 18 s.")
+              help="A .toml/.json formation scenario, flown as given by both controllers (its slots must suit the "
+                   "vehicle's speeds; keys it leaves out take Table 4.2's values, not this command's defaults); "
+                   "default: unicycle tables the Table 4.2 scenario slowed to 0.5 m/s, period and duration 18 s; "
+                   "LAUV tables two LAUVs 10 m apart at 1.3 m/s for 120 s.")
 @click.option("--situation", type=click.Choice(["comms_off", "comms_on", "delay_predictor", "delay_no_predictor"]),
               default="comms_on", show_default=True, help="The comms situation of Tables 4.2/4.3, for both.")
 @click.option("--noise-mean", type=float, default=0.0, show_default=True,
               help="Mean of the velocity disturbance per sample [m/s] (Table 4.2's first number).")
-@click.option("--noise-var", type=click.FloatRange(0.0, 10.0), default=0.02, show_default=True,
+@click.option("--noise-var", type=click.FloatRange(0.0, 10.0), callback=_finite, default=0.02, show_default=True,
               help="Variance of the velocity disturbance per sample [(m/s)^2]; (0, 0): no noise at all.")
-@click.option("--loss", type=click.FloatRange(0.0, 1.0), default=0.0, show_default=True,
+@click.option("--loss", type=click.FloatRange(0.0, 1.0), default=0.0, callback=_finite, show_default=True,
               help="Extra packet-loss probability of the channel (0..1).")
-@click.option("--extra-delay-s", type=click.FloatRange(0.0, 60.0), default=0.0, show_default=True,
+@click.option("--extra-delay-s", type=click.FloatRange(0.0, 60.0), callback=_finite, default=0.0, show_default=True,
               help="Extra one-way delay added to every packet [s] (beyond the window: late, discarded).")
 @click.option("--replan-s", type=float, default=0.5, show_default=True, callback=_positive,
               help="AS-MPC decides every this many seconds (rounded up to the clock T; at most the tables' Δ).")
-@click.option("--track-weight", type=click.FloatRange(0.0, 1e6), default=None,
+@click.option("--track-weight", type=click.FloatRange(0.0, 1e6), callback=_finite, default=None,
               help="AS-MPC attractor weight of the own slot at t+Δ [cost units (s) / m^2]. Default 5 for "
                    "unicycle tables, 2 for LAUV tables (asmpc.formation.LAUV_FORMATION).")
-@click.option("--formation-weight", type=click.FloatRange(0.0, 1e6), default=None,
+@click.option("--formation-weight", type=click.FloatRange(0.0, 1e6), callback=_finite, default=None,
               help="AS-MPC attractor weight of each neighbour-relative slot at t+Δ [cost units (s) / m^2]. "
                    "Default 20 (unicycle), 2 (LAUV).")
 @click.option("--lead-s", type=float, default=None, callback=_positive,
@@ -204,6 +226,9 @@ def formation_compare_cmd(as_json, runs, seed, tables_path, scenario_path, situa
             sc = load_scenario(scenario_path)
         except ScenarioError as exc:
             _fail("--scenario", str(exc))
+    if sc.steps > MAX_SAMPLES:
+        _fail("--scenario", f"duration_s / T_s = {sc.duration_s:g} / {sc.T_s:g} = {sc.steps} clock samples, above "
+                            f"{MAX_SAMPLES} (shorten duration_s or lengthen T_s)")
     if replan_s > tables.delta_s + 1e-9:
         _fail("--replan-s", f"{replan_s:g} s is longer than the tables' horizon Δ = {tables.delta_s:g} s")
     base = AsmpcFormationConfig() if unicycle else LAUV_FORMATION
@@ -216,13 +241,22 @@ def formation_compare_cmd(as_json, runs, seed, tables_path, scenario_path, situa
         from asmpc.formation import check_reference_feasible
         check_reference_feasible(sc, tables)
     except ScenarioError as exc:
-        _fail("--scenario", str(exc))
+        msg = str(exc)
+        if msg.startswith("tables: "):
+            _fail("--tables", msg[len("tables: "):])
+        if scenario_path is None:                # the command's own scenario: the tables are at odds with it
+            _fail("--tables", f"{tables_path} ({tables.model_name}) cannot fly the default scenario: {msg}; "
+                              f"give a --scenario it can")
+        _fail("--scenario", msg)
     r = formation_compare(sc, tables, cc, noise_mean, noise_var, seed, runs, cfg, formulation)
     r["situation"] = situation
     if as_json:
         click.echo(json.dumps(r, indent=1))
     else:
         click.echo(_fc_text(r))
+    a = r["asmpc"]
+    if a["vehicle_collisions"] or a["obstacle_collisions"]:
+        sys.exit(1)
 
 
 
@@ -257,15 +291,15 @@ def _fp_text(r: dict) -> str:
 @click.option("--seed", type=click.IntRange(0, 2 ** 63 - 1), default=0, show_default=True, help="Base seed.")
 @click.option("--tables", "tables_path", type=click.Path(dir_okay=False), default="build/unicycle.h5",
               show_default=True, help="AS-MPC tables of a unicycle (asmpc-build examples/unicycle.toml).")
-@click.option("--noise-var", type=click.FloatRange(0.0, 1.0), default=0.002, show_default=True,
+@click.option("--noise-var", type=click.FloatRange(0.0, 1.0), callback=_finite, default=0.002, show_default=True,
               help="Velocity disturbance variance per 0.1 s sample [(m/s)^2] (the Ch. 4 drift); 0: no noise at all.")
-@click.option("--sensor-std", type=click.FloatRange(0.0, 5.0), default=0.05, show_default=True,
+@click.option("--sensor-std", type=click.FloatRange(0.0, 5.0), callback=_finite, default=0.05, show_default=True,
               help="Position measurement noise [m] (with --noise-var > 0).")
 @click.option("--comms", type=click.Choice(["acoustic", "perfect"]), default="acoustic", show_default=True,
               help="Neighbours known through the acoustic channel model, or at once and exactly.")
-@click.option("--delay-s", type=click.FloatRange(0.0, 5.0), default=0.1, show_default=True,
+@click.option("--delay-s", type=click.FloatRange(0.0, 5.0), callback=_finite, default=0.1, show_default=True,
               help="The acoustic modem's latency [s].")
-@click.option("--loss", type=click.FloatRange(0.0, 1.0), default=0.0, show_default=True,
+@click.option("--loss", type=click.FloatRange(0.0, 1.0), default=0.0, callback=_finite, show_default=True,
               help="Packet-loss probability of the acoustic channel (0..1).")
 @click.option("--gap-width", type=float, default=2.0, show_default=True,
               help="Free width of the passage [m]: narrower than the triangle needs, wide enough for the line.")
@@ -298,24 +332,40 @@ def formation_passage_cmd(as_json, runs, seed, tables_path, noise_var, sensor_st
                              vehicle_radius_m=vehicle_radius)
         cfg = PassageConfig(comms=comms, delay_s=delay_s, loss_prob=loss, keep_out_m=keep_out)
     except PassageError as exc:
-        _fail(_option_of(str(exc)), str(exc))
+        _passage_fail(str(exc))
     from asmpc.formation.passage import check_passage
     try:
         check_passage(sc, tables, cfg)
     except PassageError as exc:
-        _fail(_option_of(str(exc)), str(exc))
+        _passage_fail(str(exc))
+    if comms == "perfect":
+        given = [o for o, v, d in (("--loss", loss, 0.0), ("--delay-s", delay_s, 0.1)) if v != d]
+        if given:
+            click.echo(f"warning: {', '.join(given)} ignored with --comms perfect (no channel)", err=True)
     r = passage_experiment(sc, tables, seed, runs, cfg)
     if as_json:
         click.echo(json.dumps(r, indent=1))
     else:
         click.echo(_fp_text(r))
+    sm = r["summary"]
+    if sm["reached"] < sm["runs"] or sm["collisions"]:
+        sys.exit(1)
 
 
-def _option_of(message: str) -> str:
-    """The CLI option a PassageError is about (its field name first)."""
-    field_ = message.split(":", 1)[0].strip()
-    return {"gap_width_m": "--gap-width", "vehicle_radius_m": "--vehicle-radius", "keep_out_m": "--keep-out",
-            "tables": "--tables", "speed_mps": "--gap-width", "gap_along_m": "--gap-width"}.get(field_, field_)
+#: PassageError field -> the CLI option(s) it comes from
+_PASSAGE_OPTIONS = {"gap_width_m": "--gap-width / --vehicle-radius (the width a pattern needs)",
+                    "vehicle_radius_m": "--vehicle-radius", "keep_out_m": "--keep-out", "tables": "--tables",
+                    "speed_mps": "--gap-width", "gap_along_m": "--gap-width", "noise_var": "--noise-var",
+                    "sensor_std_m": "--sensor-std", "loss_prob": "--loss", "delay_s": "--delay-s", "comms": "--comms"}
+
+
+def _passage_fail(message: str):
+    """exit 2 naming the option a PassageError is about (its field name first, not repeated)."""
+    field_, _, rest = message.partition(":")
+    option = _PASSAGE_OPTIONS.get(field_.strip())
+    if option is None:
+        _fail("--scenario", message)
+    _fail(option, rest.strip() or message)
 
 
 def main(args=None, prog_name: str = "asmpc-experiment"):

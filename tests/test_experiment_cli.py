@@ -90,3 +90,46 @@ def test_python_m_asmpc_experiment_dispatches():
     out = subprocess.run([sys.executable, "-m", "asmpc", "experiment", "table-4.2", "--help"],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and "--runs" in out.stdout and "--workers" in out.stdout
+
+
+def _exp(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "asmpc", "experiment", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+@pytest.mark.parametrize("args, option", [
+    (["formation-compare", "--lead-s", "inf"], "--lead-s"),
+    (["formation-compare", "--track-weight", "nan"], "--track-weight"),
+    (["formation-compare", "--formation-weight", "nan"], "--formation-weight"),
+    (["formation-compare", "--loss", "nan"], "--loss"),
+    (["formation-compare", "--noise-var", "nan"], "--noise-var"),
+    (["formation-compare", "--extra-delay-s", "nan"], "--extra-delay-s"),
+    (["formation-passage", "--delay-s", "nan"], "--delay-s"),
+    (["formation-passage", "--sensor-std", "inf"], "--sensor-std"),
+])
+def test_formation_commands_refuse_nan_and_inf(args, option):
+    """click's FloatRange lets NaN through: the commands refuse it (exit 2, the option named)."""
+    r = _exp(*args, "--runs", "1")
+    assert r.returncode == 2 and option in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("text, said", [
+    ("duration_s = 1e9\n", "clock samples"),
+    ('vehicles = "abc"\n', "vehicles: must be a list"),
+    ('[[vehicles]]\nid = "a"\nslot = [0.0]\n', "vehicles[0]"),
+    ("[[obstacles]]\nx = 1.0\ny = 0.0\nhalf_side_m = [1.0]\n", "obstacles[0].half_side_m"),
+    ("[[obstacles]]\nx = 1.0\ny = 0.0\ncenter = 2.0\n", "obstacles[0].center: unknown key"),
+])
+def test_formation_compare_scenario_shapes_are_named(tmp_path, text, said):
+    f = tmp_path / "s.toml"
+    f.write_text(text)
+    r = _exp("formation-compare", "--scenario", str(f), "--runs", "1")
+    assert r.returncode == 2 and said in r.stderr and "--scenario" in r.stderr and "Traceback" not in r.stderr, \
+        r.stderr
+
+
+def test_passage_errors_name_the_option_once_and_version_answers():
+    r = _exp("formation-passage", "--vehicle-radius", "5")
+    assert r.returncode == 2 and "--vehicle-radius" in r.stderr and "gap_width_m:" not in r.stderr, r.stderr
+    r = _exp("--version")
+    assert r.returncode == 0 and "asmpc-experiment" in r.stdout

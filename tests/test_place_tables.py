@@ -371,3 +371,17 @@ def test_bind_tables_puts_the_binding_in_the_places():
     for bad in ({"abort_mission": "careful"}, {"nowhere": "careful"}, {"explore": ""}):
         with pytest.raises(ValueError):
             sup.bind_tables(bad)
+
+
+def test_a_mismatched_config_binding_is_warned_about(built, tmp_path):
+    """--allow-config-mismatch flies the file's binding: a config binding another set (or none)
+    is said so, not only "a different config"."""
+    d, res, _ = built
+    other = tmp_path / "other.toml"
+    other.write_text(BASE)                                   # no [modes], no binding
+    r = subprocess.run([sys.executable, "-m", "asmpc", "run", str(other), "--scenario", str(d / "s.toml"),
+                        "--tables", res.path, "--allow-config-mismatch", "--json"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode in (0, 1), r.stderr
+    assert "[hybrid] tables" in r.stderr and "the file's binding is flown" in r.stderr, r.stderr
+    assert "collision_avoidance" in r.stderr and "Traceback" not in r.stderr

@@ -10,6 +10,7 @@ formation target of edge (i, j) is d_ij(t) = R(ψ(t))(s_j − s_i) (the vector f
 from __future__ import annotations
 
 import json
+import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass, field, replace
@@ -191,6 +192,30 @@ def scenario_from_dict(d: dict) -> FormationScenario:
         raise ScenarioError(f"{unknown[0]}: unknown field (known: vehicles, edges, obstacles, "
                             f"{', '.join(sorted(_FIELDS))})")
     kw = {}
+    shapes = {"vehicles": "a list of tables {id = \"...\", slot = [along, lateral]} (m)",
+              "edges": "a list of [id, id] pairs",
+              "obstacles": "a list of tables {x, y, half_side_m[, detect_m, margin_m]} of numbers (m)"}
+    for key, want in shapes.items():
+        if key in d and not isinstance(d[key], (list, tuple)):
+            raise ScenarioError(f"{key}: must be {want}, got {type(d[key]).__name__} {d[key]!r:.60}")
+    for i, v in enumerate(d.get("vehicles", ())):
+        if not isinstance(v, dict) or set(v) != {"id", "slot"} or not isinstance(v["slot"], (list, tuple)) \
+                or len(v["slot"]) != 2 or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                  for x in v["slot"]):
+            raise ScenarioError(f"vehicles[{i}]: must be {{id = \"...\", slot = [along, lateral]}} with two numbers "
+                                f"(m), got {v!r:.80}")
+    for i, e in enumerate(d.get("edges", ())):
+        if not isinstance(e, (list, tuple)) or len(e) != 2:
+            raise ScenarioError(f"edges[{i}]: must be a pair [id, id], got {e!r:.80}")
+    for i, o in enumerate(d.get("obstacles", ())):
+        if not isinstance(o, dict):
+            raise ScenarioError(f"obstacles[{i}]: must be a table {{x, y, half_side_m, ...}}, got {o!r:.80}")
+        known = {f.name for f in dataclasses.fields(Obstacle)}
+        for k, v in o.items():
+            if k not in known:
+                raise ScenarioError(f"obstacles[{i}].{k}: unknown key (known: {', '.join(sorted(known))})")
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ScenarioError(f"obstacles[{i}].{k}: must be a number (m), got {v!r:.60}")
     try:
         if "vehicles" in d:
             kw["vehicles"] = tuple(Vehicle(str(v["id"]), (float(v["slot"][0]), float(v["slot"][1])))
