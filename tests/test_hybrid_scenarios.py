@@ -206,3 +206,49 @@ def test_figure_scenarios_hold_over_sensor_seeds_and_moved_starts(default_build,
     """Two more draws (seeds 201, 202). `make test-all`; the default suite flies draw 0 of the
     same sequence (test_figure_scenarios_hold_over_another_sensor_seed_and_a_moved_start)."""
     _hold_over_draws(default_build, default_config, name, draws=(1, 2))
+
+
+def test_a_blocked_decision_in_collision_avoidance_aborts_before_it_is_flown(default_build, default_config):
+    """Fig. 6.4's "no feasible reach-set trajectory" is found by the decision itself: the
+    supervisor aborts at that decision's time, and its escape path is not flown (the LAUV's
+    could collide before the next tick). A margin relaxed so far that the clearance kept plus the
+    sensed circles' pad is below d_s counts as infeasible too."""
+    import dataclasses as dc
+    from asmpc.config import load_scenario_config
+    from asmpc.online import Controller, load_tables
+    from asmpc.online.decision import Status
+    from asmpc.sim import run_mission
+    tables = load_tables(default_build.path)
+    sc = load_scenario_config(EXAMPLES / "fig6_12_b.toml")
+    plain = run_mission(Controller(tables, budget_us=1e7), default_config.model, default_config.cost, sc)
+    js = plain.to_json_dict()
+    assert js["final_mode"] == "destination_reached"
+    t_ca = min(e["t_s"] for e in js["transitions"] if e["to"] == "collision_avoidance")
+    ds = sc.sensor["safety_distance_m"]
+    pad = sc.sensor["circle_pad_m"] + 3.0 * sc.sensor["noise_std_m"]     # the sensed circles' allowance
+    assert pad < ds
+
+    def relaxed(kept):
+        return lambda d: dc.replace(d, status=Status.MARGIN_RELAXED, margin_relaxed=True, clearance_kept_m=kept)
+    for change, aborts in ((lambda d: dc.replace(d, status=Status.ALL_BLOCKED), True),
+                           (relaxed(0.0), True), (relaxed(ds - pad - 0.01), True),
+                           (relaxed(ds - pad + 0.01), False), (relaxed(ds + 0.05), False)):
+        calls = []
+
+        class Changed(Controller):
+            def step(self, state, target, obstacles=(), current=None, **kw):
+                d = super().step(state, target, obstacles, current, **kw)
+                calls.append(d)
+                return change(d) if len(calls) == n_before_ca + 1 else d
+        n_before_ca = sum(r.t < t_ca - 1e-9 for r in plain.records)
+        res = run_mission(Changed(tables, budget_us=1e7), default_config.model, default_config.cost, sc)
+        j = res.to_json_dict()
+        t_dec = res.records[n_before_ca].t
+        if aborts:
+            assert j["final_mode"] == "mission_aborted", j["stop_reason"]
+            abort = [e for e in j["transitions"] if e["to"] == "abort_mission"]
+            assert abort and abort[0]["t_s"] == pytest.approx(t_dec)        # at the decision itself
+            assert len(res.records) == n_before_ca + 1                      # nothing decided after it
+            assert np.asarray(res.log["t"])[-1] <= t_dec + 1e-9              # and nothing flown
+        else:
+            assert j["final_mode"] == "destination_reached"

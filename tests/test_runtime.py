@@ -196,6 +196,10 @@ def test_paths_keep_the_clearance_margin_and_it_is_relaxed_only_when_needed(smal
     assert d.status is Status.MARGIN_RELAXED and d.margin_relaxed and "relaxed" in d.message
     p = small_tables.cloud_paths[d.index]
     assert np.hypot(p[:, 0] - 3.0, p[:, 1]).min() > 0.5
+    # the clearance kept is reported (half, a quarter of the margin, or 0) and the path keeps it
+    assert d.clearance_kept_m in (2.5, 1.25, 0.0) and f"relaxed to {d.clearance_kept_m:g} m" in d.message
+    assert np.hypot(p[:, 0] - 3.0, p[:, 1]).min() >= 0.5 + d.clearance_kept_m - 1e-9
+    assert ctl.step(s, TARGET).clearance_kept_m is None
 
 
 def test_cloud_fully_blocked_flies_the_clearest_path(ctl, small_tables):

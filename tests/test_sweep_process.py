@@ -127,10 +127,11 @@ def test_sensor_sweeps_process_flies_the_same_mission_and_reports_its_times(defa
     for k in one.log:
         np.testing.assert_array_equal(np.asarray(one.log[k]), np.asarray(two.log[k]), err_msg=k)
     h = two.hybrid
-    assert h["sweeps"] == "process" and h["sweep_errors"] == []
+    assert h["sweep_processing"] == "process" and h["sweep_errors"] == []
+    assert len(h["sweeps"]) == len(one.hybrid["sweeps"]) > 0          # the sweep poses, as inline
     assert len(h["_adopt_us"]) == len(h["_sweep_us"]) == len(one.hybrid["_sweep_us"]) > 0
     assert all(p >= a for p, a in zip(h["_pre_step_us"], h["_decision_hybrid_us"]))
-    assert one.hybrid["sweeps"] == "inline" and one.hybrid["_adopt_us"] == []
+    assert one.hybrid["sweep_processing"] == "inline" and one.hybrid["_adopt_us"] == []
 
 
 def test_sensor_sweeps_must_be_inline_or_process(tmp_path):

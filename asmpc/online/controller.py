@@ -1108,7 +1108,8 @@ class Controller:
                         ([f"no maneuver after the chosen path stays clear of the obstacles known "
                           f"({1.0 - esc_pen / self._v_max:.0%} of the way)"] if esc_pen > 0 and best_k is None else []))
         d = Decision(self._controls[best_i][:segs], self._segment_s, pred, best_j, self._order_list[best_i],
-                     status, elapsed, evaluated, msg, duration_s=duration, margin_relaxed=relaxed)
+                     status, elapsed, evaluated, msg, duration_s=duration, margin_relaxed=relaxed,
+                     clearance_kept_m=float(kept) if relaxed else None)
         self._tail_ns = running_estimate(self._tail_ns, work_ns() - tail0, 0.1)
         return d
 

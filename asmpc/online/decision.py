@@ -62,6 +62,9 @@ class Decision:
     message: str = ""
     duration_s: float | None = None       # how long to apply ``controls`` [s]; None: all of them
     margin_relaxed: bool = False           # the obstacle margin was dropped for this decision
+    #: with ``margin_relaxed``: the clearance margin the chosen path still keeps from the known
+    #: obstacles [m] (half or a quarter of the margin, or 0); None otherwise
+    clearance_kept_m: float | None = None
 
     @property
     def hold_s(self) -> float:

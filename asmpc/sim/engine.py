@@ -481,13 +481,19 @@ class Agent:
                 if plan is not None else 0
             self.ras_remaining = self.controller.tables.delta_s - d.hold_s
         if self.hybrid is not None:
-            self.hybrid.decided(d.status.value, self.t, d.controls)
+            self.hybrid.decided(d.status.value, self.t, d.controls,
+                                kept_m=getattr(d, "clearance_kept_m", None) if getattr(d, "margin_relaxed", False)
+                                else None)
         self.steps += 1
         self.step_us.append(d.elapsed_us)
         self.statuses[d.status.value] = self.statuses.get(d.status.value, 0) + 1
         self.records.append(StepRecord(self.t, sample, d.index, d.value, d.predicted_state, d.status.value,
                                        d.elapsed_us, tuple(target), est, self.k))
         self.relaxed += int(getattr(d, "margin_relaxed", False))
+        if self.hybrid is not None and self.hybrid.finished:    # aborted on this decision: nothing is flown
+            self.stop_reason = f"hybrid automaton: {self.hybrid.final_mode} at t = {self.t:.2f} s"
+            self.done = True
+            return
         hold = d.hold_s if hasattr(d, "hold_s") else len(d.controls) * d.segment_s
         dt = self.sc.sim_dt_s
         q = []

@@ -190,14 +190,25 @@ class HybridRun:
             self._proc.close()
             self._proc = None
 
-    def decided(self, status: str, t: float | None = None, controls=None) -> None:
+    def decided(self, status: str, t: float | None = None, controls=None, kept_m: float | None = None) -> None:
         """The decision's status: ``feasible`` for the next tick; with ``t`` the decision is
-        recorded with the table set it flew (and its ``controls``)."""
-        self.blocked = self.blocked + 1 if status in BLOCKED_STATUSES else 0
+        recorded with the table set it flew (and its ``controls``). ``kept_m``: a decision whose
+        margin was relaxed, the clearance it kept [m] (``Decision.clearance_kept_m``)."""
+        # a path that keeps less than d_s is not in the free space (Collision Avoidance = reach set
+        # ∩ free space, the obstacles grown by d_s): a margin relaxed so far that the clearance
+        # kept from the sensed circles plus their pad (the sensor's error allowance, by which they
+        # already exceed the returns) is below d_s is no feasible trajectory either
+        below_ds = kept_m is not None and kept_m + self.manager.config.pad_m < self.safety_distance_m - 1e-9
+        self.blocked = self.blocked + 1 if (status in BLOCKED_STATUSES or below_ds) else 0
         if t is not None:
             self.decision_tables.append((float(t), self.system.mode, self.tables_name))
             if controls is not None:
                 self._decision_controls.append(np.array(controls, float))
+            if self.blocked >= BLOCKED_DECISIONS and self.system.mode == sup.COLLISION_AVOIDANCE:
+                # "no feasible reach-set trajectory" is this decision's own finding: the
+                # supervisor aborts now, before its escape path is flown (it used to wait for
+                # the next tick, and the LAUV's escape path could collide in between)
+                self._tick(float(t))
 
     @property
     def tables_name(self) -> str:
@@ -285,7 +296,7 @@ class HybridRun:
                 "contours": ([c.points.tolist() for c in self.manager.map.contours(self.snapshots[-1][1:])]
                              if self._proc is None and self.sweeps_mode != "process" else
                              [sh.contour.points.tolist() for sh in self.manager.shapes]) if self.snapshots else [],
-                "sweeps": self.sweeps_mode,
+                "sweep_processing": self.sweeps_mode,          # [sensor] sweeps: "inline" or "process"
                 "sweep_errors": [{"t_s": t, "error": str(e)[:300]} for t, e in self.sweep_errors],
                 "adopt_us": _pcts(np.asarray(self.adopt_us, float)),
                 "pre_step_us": _pcts(np.asarray(self.pre_step_us, float)),
