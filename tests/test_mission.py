@@ -46,14 +46,21 @@ def test_noisy_mission_is_reproducible_with_a_seed(small_build, small_config, tm
 def test_online_obstacles_detour_keeps_the_margin_and_masking_alone_does_not(default_build, default_config):
     """With detour costs the vehicle turns away while margin-keeping paths exist: the margin is
     never relaxed. With the mask alone (V does not know the obstacles) it drives into the
-    margin until no path keeps it: the issue-7 behaviour this test can tell apart."""
+    margin until no path keeps it: the issue-7 behaviour this test can tell apart. With the
+    escape test alone (no detours) it keeps the margin too."""
     sc = load_scenario_config(EXAMPLES / "obstacles.toml")
     tables = load_tables(default_build.path)
     res = run_mission(Controller(tables, budget_us=1e7), default_config.model, default_config.cost, sc)
     assert res.reached and res.collisions == 0 and res.min_clearance_m >= 0.4
     assert res.margin_relaxed_steps == 0 and set(res.statuses) == {"ok"}
-    blind = run_mission(Controller(tables, budget_us=1e7, detours=False), default_config.model, default_config.cost, sc)
+    # the mask alone: no detour cost and no escape test (asmpc/online/escape.py: it too turns the
+    # vehicle away from what it would be trapped by)
+    blind = run_mission(Controller(tables, budget_us=1e7, detours=False, escape=False), default_config.model,
+                        default_config.cost, sc)
     assert blind.margin_relaxed_steps >= 1 and blind.min_clearance_m < 0.4
+    escape_only = run_mission(Controller(tables, budget_us=1e7, detours=False), default_config.model,
+                              default_config.cost, sc)
+    assert escape_only.reached and escape_only.collisions == 0 and escape_only.margin_relaxed_steps == 0
 
 
 def _accepts_current() -> bool:
