@@ -120,16 +120,16 @@ def test_formation_commands_refuse_nan_and_inf(args, option):
     ("[[obstacles]]\nx = 1.0\ny = 0.0\nhalf_side_m = [1.0]\n", "obstacles[0].half_side_m"),
     ("[[obstacles]]\nx = 1.0\ny = 0.0\ncenter = 2.0\n", "obstacles[0].center: unknown key"),
 ])
-def test_formation_compare_scenario_shapes_are_named(tmp_path, text, said):
+def test_formation_compare_scenario_shapes_are_named(small_build, tmp_path, text, said):
     f = tmp_path / "s.toml"
     f.write_text(text)
-    r = _exp("formation-compare", "--scenario", str(f), "--runs", "1")
+    r = _exp("formation-compare", "--scenario", str(f), "--runs", "1", "--tables", str(small_build.path))
     assert r.returncode == 2 and said in r.stderr and "--scenario" in r.stderr and "Traceback" not in r.stderr, \
         r.stderr
 
 
-def test_passage_errors_name_the_option_once_and_version_answers():
-    r = _exp("formation-passage", "--vehicle-radius", "5")
+def test_passage_errors_name_the_option_once_and_version_answers(small_build):
+    r = _exp("formation-passage", "--vehicle-radius", "5", "--tables", str(small_build.path))
     assert r.returncode == 2 and "--vehicle-radius" in r.stderr and "gap_width_m:" not in r.stderr, r.stderr
     r = _exp("--version")
     assert r.returncode == 0 and "asmpc-experiment" in r.stdout
