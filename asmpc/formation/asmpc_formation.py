@@ -49,6 +49,7 @@ from asmpc.baselines.scenario import FormationScenario, ScenarioError
 from asmpc.comms import ReceiverBuffer
 from asmpc.formation.drift import drift_filter, drift_gains
 from asmpc.formation.neighbour import STATE_BYTES, make_payload, predict_position
+from asmpc.formation.plans import fly, plan_from
 
 assert STATE_BYTES > STATE_PACKET_BYTES       # the unicycle's packet is the larger one
 
@@ -292,26 +293,13 @@ def run_asmpc_formation(sc: FormationScenario, comms: CommsConfig, noise_mean: f
             st = d.status.value
             statuses[st] = statuses.get(st, 0) + 1
             fallbacks += int(d.is_fallback)
-            ctl = np.asarray(d.controls, float).reshape(-1, 2)
-            hold = float(d.hold_s) if len(ctl) else 0.0
-            if not len(ctl) or not hold > 0:       # nothing to fly: keep the last control for Δ
-                ctl, hold = u_prev[i][None, :].copy(), D
-                seg, end = D, None
-            else:
-                seg = float(d.segment_s)
-                ps = np.asarray(d.predicted_state, float)
-                end = ps[:2].copy() if ps.size >= 2 and np.all(np.isfinite(ps[:2])) else None
-            plans[i] = (t, ctl, seg, hold, end)
+            plans[i] = plan_from(d, t, u_prev[i], D)   # nothing to fly: the last control for Δ
             next_k[i] = k + replan_k
         u_now = np.zeros((nv, 2))
         for v in range(nv):
-            t0, ctl, seg, hold, _ = plans[v]
             p = plants[v]
             x0 = p.x.copy()
-            cuts = [t] + [t0 + j * seg for j in range(1, len(ctl)) if t + 1e-9 < t0 + j * seg < t + T - 1e-9] + [t + T]
-            u_now[v] = ctl[min(int((t - t0) / seg + 1e-9), len(ctl) - 1)]
-            for lo, hi in zip(cuts[:-1], cuts[1:]):
-                p.step(ctl[min(int((lo - t0) / seg + 1e-9), len(ctl) - 1)], hi - lo)
+            u_now[v] = fly(p, plans[v], t, T)
             speed = u_now[v, 1] if iu is None else x0[iu]     # commanded (unicycle) / surge (AUV)
             vel_log[k, v] = speed * np.array([math.cos(x0[2]), math.sin(x0[2])])
             disp_prev[v] = p.x[:2] - x0[:2]
