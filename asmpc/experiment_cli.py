@@ -141,6 +141,19 @@ def _fc_text(r: dict) -> str:
     return "\n".join(lines)
 
 
+def _load_tables(tables_path):
+    """--tables loaded, or exit 2 naming it (a missing file, an artifact that does not load)."""
+    from pathlib import Path
+
+    if not Path(tables_path).is_file():
+        _fail("--tables", f"no such file: {tables_path} (build it: asmpc-build examples/unicycle.toml -o {tables_path})")
+    from asmpc.online import load_tables
+    try:
+        return load_tables(tables_path)
+    except Exception as exc:                     # an artifact that does not load: bad input, not a crash
+        _fail("--tables", f"cannot load {tables_path}: {exc}")
+
+
 def _positive(ctx, param, value):
     if value is not None and not (value > 0 and math.isfinite(value)):
         raise click.BadParameter(f"must be a finite number > 0, got {value!r}")
@@ -205,20 +218,12 @@ def formation_compare_cmd(as_json, runs, seed, tables_path, scenario_path, situa
     Unicycle tables fly Table 4.2's scenario slowed to 0.5 m/s; LAUV tables (build/lauv.h5) fly
     two LAUVs 10 m apart at 1.3 m/s (asmpc.formation.lauv_scenario), unless --scenario is given."""
     import dataclasses
-    import math
-    from pathlib import Path
 
     from asmpc.baselines.experiment import situation_comms
     from asmpc.formation import LAUV_FORMATION, AsmpcFormationConfig, compare_scenario, formation_compare, lauv_scenario
     if not math.isfinite(noise_mean) or abs(noise_mean) > 10:
         _fail("--noise-mean", f"must be a finite number in [-10, 10] m/s, got {noise_mean!r}")
-    if not Path(tables_path).is_file():
-        _fail("--tables", f"no such file: {tables_path} (build it: asmpc-build examples/unicycle.toml -o {tables_path})")
-    from asmpc.online import load_tables
-    try:
-        tables = load_tables(tables_path)
-    except Exception as exc:                     # an artifact that does not load: bad input, not a crash
-        _fail("--tables", f"cannot load {tables_path}: {exc}")
+    tables = _load_tables(tables_path)
     unicycle = tables.model_name == "unicycle"
     sc = compare_scenario() if unicycle else lauv_scenario()
     if scenario_path is not None:
@@ -313,20 +318,11 @@ def formation_passage_cmd(as_json, runs, seed, tables_path, noise_var, sensor_st
     formation-pattern automaton of thesis Fig. 6.9c (every vehicle its own copy), with neighbours'
     predicted positions as moving keep-out constraints. Per run: reached, the pattern transitions,
     min inter-vehicle distance, min obstacle clearance, collisions; and a summary."""
-    import math
-    from pathlib import Path
-
     from asmpc.formation.passage import PassageConfig, PassageError, PassageScenario, passage_experiment
     for name, v in (("--gap-width", gap_width), ("--vehicle-radius", vehicle_radius), ("--keep-out", keep_out)):
         if not (math.isfinite(v) and v > 0):
             _fail(name, f"must be a positive number of metres, got {v!r}")
-    if not Path(tables_path).is_file():
-        _fail("--tables", f"no such file: {tables_path} (build it: asmpc-build examples/unicycle.toml -o {tables_path})")
-    from asmpc.online import load_tables
-    try:
-        tables = load_tables(tables_path)
-    except Exception as exc:                     # an artifact that does not load: bad input, not a crash
-        _fail("--tables", f"cannot load {tables_path}: {exc}")
+    tables = _load_tables(tables_path)
     try:
         sc = PassageScenario(noise_var=noise_var, sensor_std_m=sensor_std, gap_width_m=gap_width,
                              vehicle_radius_m=vehicle_radius)

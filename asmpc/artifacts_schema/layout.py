@@ -265,17 +265,22 @@ def parse_manifest(raw) -> dict:
     if not isinstance(ch, dict):
         raise LayoutProblem("manifest", "/@manifest_json: 'channels' is not an object of named channels")
     claimed = {d["cloud"], d["value"]}
+
+    def claim(kind, name, entry, others):
+        """A channel's or table set's entry names a cloud and a value table no one else uses."""
+        if (not isinstance(entry, dict) or entry.get("cloud") not in man["clouds"]
+                or entry.get("value") not in man["values"]):
+            raise LayoutProblem("manifest", f"/@manifest_json: {kind} {name!r} ({entry!r}) does not name a cloud "
+                                            "and a value table of the manifest")
+        if entry["cloud"] in claimed or entry["value"] in claimed:
+            raise LayoutProblem("manifest", f"/@manifest_json: {kind} {name!r} shares a table with the default "
+                                            f"tables{others}")
+        claimed.update((entry["cloud"], entry["value"]))
+
     for name, entry in ch.items():
         if not TABLE_NAME.fullmatch(name):
             raise LayoutProblem("manifest", f"/@manifest_json: channel name {name!r} is not [A-Za-z0-9_]{{1,64}}")
-        if (not isinstance(entry, dict) or entry.get("cloud") not in man["clouds"]
-                or entry.get("value") not in man["values"]):
-            raise LayoutProblem("manifest", f"/@manifest_json: channel {name!r} ({entry!r}) does not name a cloud "
-                                            "and a value table of the manifest")
-        if entry["cloud"] in claimed or entry["value"] in claimed:
-            raise LayoutProblem("manifest", f"/@manifest_json: channel {name!r} shares a table with the default "
-                                            "tables or another channel")
-        claimed |= {entry["cloud"], entry["value"]}
+        claim("channel", name, entry, " or another channel")
     modes = man.get("modes", {})
     if not isinstance(modes, dict):
         raise LayoutProblem("manifest", "/@manifest_json: 'modes' is not an object of named table sets")
@@ -283,14 +288,7 @@ def parse_manifest(raw) -> dict:
         if not TABLE_NAME.fullmatch(name) or name in ch:
             raise LayoutProblem("manifest", f"/@manifest_json: table-set name {name!r} is not [A-Za-z0-9_]{{1,64}} "
                                             "or is a channel's")
-        if (not isinstance(entry, dict) or entry.get("cloud") not in man["clouds"]
-                or entry.get("value") not in man["values"]):
-            raise LayoutProblem("manifest", f"/@manifest_json: table set {name!r} ({entry!r}) does not name a cloud "
-                                            "and a value table of the manifest")
-        if entry["cloud"] in claimed or entry["value"] in claimed:
-            raise LayoutProblem("manifest", f"/@manifest_json: table set {name!r} shares a table with the default "
-                                            "tables, a channel or another set")
-        claimed |= {entry["cloud"], entry["value"]}
+        claim("table set", name, entry, ", a channel or another set")
     binding = man.get("place_tables", {})
     if not isinstance(binding, dict) or not all(isinstance(k, str) for k in binding):
         raise LayoutProblem("manifest", "/@manifest_json: 'place_tables' is not an object {place: table set}")

@@ -450,17 +450,22 @@ def _channel(path, a, name, entry, make_readers) -> ChannelTables:
     if miss or (need and not (limits["depth_min_m"] < limits["depth_max_m"] and limits["pitch_max_rad"] > 0)):
         raise ArtifactError(path, "attributes", f"{g}@limits_json {limits!r}: expected depth_min_m < depth_max_m "
                                                 f"and pitch_max_rad > 0" + (f" (missing {', '.join(miss)})" if miss else ""))
-    step = cloud.delta_s / (cloud.paths.shape[2] - 1)
-    k = replan / step
-    if not (step - 1e-12 <= replan <= cloud.delta_s + 1e-9) or abs(k - round(k)) > 1e-6:
-        raise ArtifactError(path, "attributes", f"{g}@replan_s {replan!r}: expected a multiple of the path sample "
-                                                f"time {step:.6g} s, at most Δ = {cloud.delta_s} s")
+    _check_replan(path, g, replan, cloud)
     for arr in (fb, lo, hi):
         arr.setflags(write=False)
     return ChannelTables(name=name, model_name=model.name, model_parameters=params, state_names=states,
                          control_names=controls, symmetry=sym, cloud=cloud, value=value, budget_us=float(budget),
                          replan_s=float(replan), fallback_control=fb, limits=dict(limits), control_lower=lo,
                          control_upper=hi)
+
+
+def _check_replan(path, g, replan: float, cloud) -> None:
+    """``g``@replan_s is a multiple of ``cloud``'s path sample time, at most Δ."""
+    step = cloud.delta_s / (cloud.paths.shape[2] - 1)
+    k = replan / step
+    if not (step - 1e-12 <= replan <= cloud.delta_s + 1e-9) or abs(k - round(k)) > 1e-6:
+        raise ArtifactError(path, "attributes", f"{g}@replan_s {replan!r}: expected a multiple of the path sample "
+                                                f"time {step:.6g} s, at most Δ = {cloud.delta_s} s")
 
 
 def _mode_set(path, d, a, name, entry, base: Tables, lo, hi) -> Tables:
@@ -500,11 +505,7 @@ def _mode_set(path, d, a, name, entry, base: Tables, lo, hi) -> Tables:
     chunk_size = _number(path, g, at, "chunk_size", positive=True, integer=True)
     margin = _number(path, g, at, "obstacle_margin_m", nonneg=True)
     replan = _number(path, g, at, "replan_s", positive=True)
-    step = cloud.delta_s / (cloud.paths.shape[2] - 1)
-    k = replan / step
-    if not (step - 1e-12 <= replan <= cloud.delta_s + 1e-9) or abs(k - round(k)) > 1e-6:
-        raise ArtifactError(path, "attributes", f"{g}@replan_s {replan!r}: expected a multiple of the path sample "
-                                                f"time {step:.6g} s, at most Δ = {cloud.delta_s} s")
+    _check_replan(path, g, replan, cloud)
     for arr in (levels, fb_ctl, fb_pt):
         arr.setflags(write=False)
     attrs = dict(base.attrs)
