@@ -582,13 +582,11 @@ class Controller:
             table = self._Vp if self._value.V_T is None else self._VTp[len(self._value.times_s) - 1]
             ix, iy, ipsi = self._pose_axes
             ct, st = math.cos(t[2]), math.sin(t[2])
-            ok = np.isfinite(S).all(axis=1)
             with np.errstate(invalid="ignore", over="ignore"):      # non-finite rows are dropped by ok
                 dx, dy = S[:, ix] - t[0], S[:, iy] - t[1]
                 E = (ct * dx + st * dy, -st * dx + ct * dy, (S[:, ipsi] - t[2] + math.pi) % (2 * math.pi) - math.pi)
                 Q = np.stack([E[j] if rel else S[:, j] for rel, j in self._qmap])      # (grid axes, k)
-                for i, lo, hi in self._grid_bounds._axes:
-                    ok &= (Q[i] >= lo) & (Q[i] <= hi)
+                ok = np.isfinite(S).all(axis=1) & self._grid_bounds.contains_columns(Q)
             if ok.any():
                 out[ok] = self._interp(table, np.ascontiguousarray(Q[:, ok]))
             return out

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from asmpc.online.inputs import parse_pose
 
 TWO_PI = 2.0 * math.pi
@@ -39,3 +41,10 @@ class GridBounds:
 
     def contains(self, e) -> bool:
         return all(lo <= e[i] <= hi for i, lo, hi in self._axes)
+
+    def contains_columns(self, Q) -> "np.ndarray":
+        """:meth:`contains` for every column of ``Q`` (grid axes, k) at once: (k,) bool."""
+        ok = np.ones(Q.shape[1], dtype=bool)
+        for i, lo, hi in self._axes:
+            ok &= (Q[i] >= lo) & (Q[i] <= hi)
+        return ok
