@@ -177,6 +177,40 @@ def test_the_step_scores_the_escape_and_keeps_the_obstacle_free_step(small_table
     assert "no maneuver" not in d.message
 
 
+def test_the_escape_maneuvers_keep_the_safety_distance_given_not_the_margin(small_tables):
+    """A point is an inevitable-collision state only when no maneuver keeps d_s: tested against
+    the margin (0.5 m here) a narrow gap looked like a dead end (docs/hybrid.md). Every point
+    with a way out at the margin keeps it at a smaller d_s, and some more do; d_s equal to the
+    margin, or none (or a bad value), is the margin."""
+    from asmpc.online import Controller
+    from asmpc.online.escape import clear_fraction
+    c = Controller(small_tables, budget_us=1e7)
+    margin = c.obstacle_margin_m
+    assert margin > 0.3
+    s = (0.0, 0.0, 0.0)
+    I = np.arange(c._N)
+    # a wall 2.5 m ahead with a 1.4 m gap (sensed circles of radius 0.6 m) on the way
+    wall = np.array([(2.5, side * (1.3 + 1.2 * k), 0.6) for k in range(6) for side in (1, -1)])
+    clear = {}
+    for keep in (margin, 0.3):
+        obs_b, corners = c._escape_setup(s, wall, keep)
+        X, Y = c._escape_samples(corners, I, 5.5, 0.0)
+        clear[keep] = clear_fraction(X, Y, obs_b, None, c._esc_t, c._esc_grow) == 1.0
+    assert np.all(clear[0.3][clear[margin]])                       # monotone
+    assert clear[0.3].sum() > clear[margin].sum()                 # and more points have a way out
+    # the step passes it on: from poses before the gap, some decisions change with d_s = 0.3 m
+    rng = np.random.default_rng(0)
+    poses = [(rng.uniform(-1.0, 1.2), rng.uniform(-1.5, 1.5), rng.uniform(-0.8, 0.8)) for _ in range(40)]
+    tg = (5.5, 0.0, 0.0)
+    changed = sum(c.step(p, tg, wall).index != c.step(p, tg, wall, safety_distance_m=0.3).index for p in poses)
+    assert changed > 0
+    for p in poses[:5]:
+        d0 = c.step(p, tg, wall)
+        for ds in (margin, None, float("nan"), -1.0, "x"):
+            d = c.step(p, tg, wall, safety_distance_m=ds)
+            assert d.index == d0.index and d.status == d0.status
+
+
 # ---------------------------------------------------------------- the obstacle manager
 T_RD = 0.5
 

@@ -252,3 +252,25 @@ def test_a_blocked_decision_in_collision_avoidance_aborts_before_it_is_flown(def
             assert np.asarray(res.log["t"])[-1] <= t_dec + 1e-9              # and nothing flown
         else:
             assert j["final_mode"] == "destination_reached"
+
+
+@pytest.mark.parametrize("offset", [0.0, -1.5])
+def test_a_narrow_passable_gap_is_taken_with_the_escape_test_run_in_full(default_build, default_config, offset):
+    """examples/narrow_gap.toml: a wall with a 1.6 m gap (a 0.28 m corridor at the keep
+    distance), on the line to the target or 1.5 m off it. With the escape test run in full
+    (a budget that cuts nothing) the maneuvers keep d_s, not the margin, so the gap is no dead
+    end: the vehicle goes through (before, it loitered in front of it and aborted)."""
+    import dataclasses
+    from asmpc.config import load_scenario_config
+    from asmpc.online import Controller, load_tables
+    from asmpc.sim import run_mission
+    sc = load_scenario_config(EXAMPLES / "narrow_gap.toml")
+    sc = dataclasses.replace(sc, obstacles=tuple(dataclasses.replace(o, y=o.y + offset) for o in sc.obstacles))
+    res = run_mission(Controller(load_tables(default_build.path), budget_us=1e7), default_config.model,
+                      default_config.cost, sc)
+    js = res.to_json_dict()
+    assert js["final_mode"] == "destination_reached", js["stop_reason"]
+    assert res.collisions == 0 and js["min_clearance_m"] >= js["safety_distance_m"]
+    through = [e for e in js["transitions"] if e["automaton"] == "supervisor"]
+    assert [e["to"] for e in through[:3]] == ["explore", "collision_avoidance", "normal_mpc"]
+    _check_log(js)

@@ -125,7 +125,8 @@ class Controller:
     so the vehicle turns away while margin-keeping paths still exist. With ``escape`` (the
     default), an end point from which no maneuver (the hardest turns, holding the course, or
     steering to a heading towards the target and holding it; chained from the cloud itself,
-    :mod:`asmpc.online.escape`) keeps the margin from the obstacles known costs up to v_max more
+    :mod:`asmpc.online.escape`) keeps the safety distance d_s (``step(..., safety_distance_m=)``;
+    by default the margin) from the obstacles known costs up to v_max more
     (v_max × the fraction of the way it is blocked): the vehicle turns away while it still can,
     which a slow-turning vehicle with a yaw lag must do horizons before every path is blocked.
     The best points by J are tested first, in batches, until none left can beat the best total
@@ -208,6 +209,7 @@ class Controller:
         if not (self.budget_us > 0 and math.isfinite(self.budget_us)):
             raise ValueError(f"budget_us must be a positive number of microseconds, got {budget_us!r}")
         self._call_budget_us = self.budget_us        # this step's budget (step(..., budget_us=))
+        self._call_keep_m = self.obstacle_margin_m   # what the escape maneuvers keep (step(..., safety_distance_m=))
         self._tail_ns = 50_000.0                      # running estimate of the step's tail after its cuts [ns]
         if self.chunk_size < 1:
             raise ValueError(f"chunk_size must be >= 1, got {chunk_size!r}")
@@ -840,7 +842,8 @@ class Controller:
 
     # ------------------------------------------------------------------ the step
     def step(self, state: PoseLike, target: PoseLike, obstacles: ObstaclesLike = (), current=None,
-             contours=None, formation=None, budget_us: float | None = None) -> Decision:
+             contours=None, formation=None, budget_us: float | None = None,
+             safety_distance_m: float | None = None) -> Decision:
         """One AS-MPC decision for the full ``state`` (n values: x, y, ψ and the model's body
         velocities) towards ``target`` = (x, y, ψ) [m, rad].
 
@@ -865,6 +868,13 @@ class Controller:
         or more: the controller's; below 0: 0). A caller that spent part of a decision's time
         before the step (the automata, a sweep's adoption: asmpc.sim.hybrid) passes what is left,
         so the decision as a whole keeps the budget.
+
+        ``safety_distance_m``: d_s [m], the distance the escape test's maneuvers must keep from
+        the obstacles (asmpc/online/escape.py; the hybrid engine passes ``[sensor]
+        safety_distance_m``). The chosen path keeps the obstacle margin, room to turn away; a
+        point is only an inevitable-collision state when no continuation keeps d_s, so testing
+        the maneuvers against the margin made narrow passable gaps look like dead ends. None
+        (or not a finite number >= 0): the obstacle margin.
         """
         t0 = time.perf_counter_ns()
         cb = self.budget_us
@@ -875,6 +885,14 @@ class Controller:
             except (TypeError, ValueError):
                 pass
         self._call_budget_us = cb
+        self._call_keep_m = self.obstacle_margin_m
+        if safety_distance_m is not None:
+            try:
+                k = float(safety_distance_m)
+                if k >= 0.0 and math.isfinite(k):
+                    self._call_keep_m = k
+            except (TypeError, ValueError):
+                pass
         try:
             if self._ras or self.observer is not None:
                 current = self._ras_prepare(state, current)
@@ -1072,7 +1090,8 @@ class Controller:
         esc_pen = 0.0
         if escaping and best_i >= 0 and math.isfinite(best_j):
             cur_b = (cb * cx + sb * cy, -sb * cx + cb * cy) if drifting else None
-            best_j, best_i, esc_pen = self._escape_pick(s, esc_obs, margin, cur_b, deadline, cut, best_j, best_i,
+            best_j, best_i, esc_pen = self._escape_pick(s, esc_obs, self._call_keep_m, cur_b, deadline, cut,
+                                                        best_j, best_i,
                                                         tx, ty)
         tail0 = work_ns()                               # the cuts are over: what follows is the tail
         best_k = None
@@ -1213,22 +1232,23 @@ class Controller:
     #: candidates tested per batch by the escape test (best J first)
     ESCAPE_BATCH = 64
 
-    def _escape_setup(self, s, obs, margin):
+    def _escape_setup(self, s, obs, keep):
         """The obstacles of ``obs`` (k, 3, world) that a maneuver can reach, in the body frame
-        with their keep radius (k', 3), and the corner slices (weight, slice) the maneuvers are
-        blended from; None when no obstacle is in reach of a maneuver."""
+        with their keep radius (k', 3): radius + ``keep`` [m] (the step's safety distance d_s),
+        and the corner slices (weight, slice) the maneuvers are blended from; None when no
+        obstacle is in reach of a maneuver."""
         em = self._escape
         cb, sb = math.cos(s[2]), math.sin(s[2])
         dx, dy = obs[:, 0] - s[0], obs[:, 1] - s[1]
         dist = np.sqrt(dx * dx + dy * dy)
         r = obs[:, 2]
-        sel = np.flatnonzero(dist - r <= margin + self._esc_slack_max + em.reach)
+        sel = np.flatnonzero(dist - r <= keep + self._esc_slack_max + em.reach)
         if sel.size == 0:
             return None
         dx, dy, dist, r = dx[sel], dy[sel], dist[sel], r[sel]
-        # the maneuvers keep the margin (a vehicle already inside it: no closer than now), plus
-        # the growing slack (clear_fraction's ``grow``)
-        keep_r = r + np.minimum(margin, np.maximum(dist - r, 0.0))
+        # the maneuvers keep d_s (a vehicle already inside it: no closer than now), plus the
+        # growing slack (clear_fraction's ``grow``)
+        keep_r = r + np.minimum(keep, np.maximum(dist - r, 0.0))
         obs_b = np.column_stack([cb * dx + sb * dy, -sb * dx + cb * dy, keep_r]).astype(np.float32)
         if self._loaded == -1:          # the blend of the corner slices, as the values and predictions
             corners = [(w, q) for w, q in zip(self._selector.weights.tolist(), self._selector.index) if w]
@@ -1260,12 +1280,12 @@ class Controller:
         sel[:, F:] = F + np.argpartition(off, self.ESCAPE_AIMS - 1, axis=1)[:, :self.ESCAPE_AIMS]
         return em.samples(corners, I, end, sel)
 
-    def _escape_pick(self, s, obs, margin, cur_b, deadline, cut, best_j, best_i, tx, ty):
+    def _escape_pick(self, s, obs, keep, cur_b, deadline, cut, best_j, best_i, tx, ty):
         """The escape test (asmpc/online/escape.py) on the best points first: J + v_max × (1 −
         clear fraction), batch by batch in increasing J until no untested point can beat the best
         total (the penalty is >= 0), or the deadline. ``obs`` (k, 3) world circles, ``cur_b`` the
         current in the body frame [m/s] or None. Returns (J, index, escape penalty) of the pick."""
-        setup = self._escape_setup(s, obs, margin)
+        setup = self._escape_setup(s, obs, keep)
         if setup is None:
             return best_j, best_i, 0.0
         obs_b, corners = setup

@@ -465,6 +465,8 @@ class Agent:
             kw = {} if est is None else {"current": est}
             if self.hybrid is not None and self.polylines:
                 kw["contours"] = self.polylines      # contours that are no circle: masked as chains
+            if self.hybrid is not None:              # the escape maneuvers keep d_s, not the margin
+                kw["safety_distance_m"] = self.hybrid.safety_distance_m
             if self.hybrid is not None and self.hybrid.pre_step_us:
                 # the automata (and a sweep's adoption) came first: the step gets what is left
                 kw["budget_us"] = max(0.0, self.controller.budget_us - self.hybrid.pre_step_us[-1])
