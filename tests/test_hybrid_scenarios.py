@@ -254,12 +254,15 @@ def test_a_blocked_decision_in_collision_avoidance_aborts_before_it_is_flown(def
             assert j["final_mode"] == "destination_reached"
 
 
-@pytest.mark.parametrize("offset", [0.0, -1.5])
+@pytest.mark.parametrize("offset", [0.0, 0.7, -1.5])
 def test_a_narrow_passable_gap_is_taken_with_the_escape_test_run_in_full(default_build, default_config, offset):
     """examples/narrow_gap.toml: a wall with a 1.6 m gap (a 0.28 m corridor at the keep
     distance), on the line to the target or 1.5 m off it. With the escape test run in full
     (a budget that cuts nothing) the maneuvers keep d_s, not the margin, so the gap is no dead
-    end: the vehicle goes through (before, it loitered in front of it and aborted)."""
+    end: the vehicle goes through (before, it loitered in front of it and aborted). At 0.7 m
+    off, the side circles of the two chains facing the gap are those of the obstacles at
+    their ends (fitted nearer the extreme when the first reach takes in two circles); they
+    were the chains' enclosing circles, which left no gap, and the mission aborted at 2 s."""
     import dataclasses
     from asmpc.config import load_scenario_config
     from asmpc.online import Controller, load_tables

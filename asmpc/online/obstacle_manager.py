@@ -35,8 +35,9 @@ of one full sweep of the forward range sensor, world points [m]):
      or the sensor's maximum range when that beam returned nothing; a beam stopped short of the
      gap means no passage) *and* the gap between the two sides exceeds 2 max(d_s, margin) — the
      formula as written does not involve the gap's width (docs/hybrid.md). A side is the
-     contour's circle, or for a chain the arc circle of its points near the facing extreme (the
-     obstacle at that end, unseen flank included), else the chain's enclosing circle. Its
+     contour's circle, or for a chain the arc circle of its points near the facing extreme
+     (within 2 links, else within 1: the obstacle at that end, unseen flank included), else the
+     chain's enclosing circle. Its
      crossover point is the middle of the gap on the line between the two sides' centres (half
      the gap from each), and the point flown to lies beyond it, max(d_s, margin) + the
      controller's target tolerance (``target_tolerance_m``; default 2 max(d_s, margin)) along
@@ -114,6 +115,12 @@ MAX_GAPS = 64
 MAX_ARC_RADIUS_M = 10.0
 #: ... and the arc spans at least this angle about the centre [rad] (or the centre lies beyond it)
 MIN_ARC_SPAN_RAD = math.radians(60.0)
+
+
+#: how far from a chain's extreme [links] the points of its side circle are taken, tried in
+#: turn until they fit one arc: the obstacle at that end alone (in a wall of small circles the
+#: first reach also takes in the next one, and the side fell back to the whole chain's circle)
+SIDE_REACH_LINKS = (2.0, 1.0)
 
 
 def _arc_span(points, circle) -> float:
@@ -378,18 +385,21 @@ class ObstacleManager:
     def _side(self, sh: "Shape", extreme) -> tuple:
         """The circle (cx, cy, r) [m] standing for a contour's side facing a gap, at its extreme
         point ``extreme``: a circle contour's own circle; for a chain, the Kåsa circle of its
-        points within 2 link of that extreme when they are an arc of one (the obstacle at that
+        points within 2 links of that extreme when they are an arc of one, else of those within
+        1 link (:data:`SIDE_REACH_LINKS`) (the obstacle at that
         end, its unseen flank included), else the circle that contains the whole chain (no gap
         is trusted next to a shape nothing is known of)."""
         if sh.kind == "circle":
             return sh.circle
         c = self.config
         pts = sh.points
-        near = pts[np.hypot(pts[:, 0] - extreme[0], pts[:, 1] - extreme[1]) <= 2.0 * c.link]
-        fit = fit_circle(near) if len(near) >= 5 else None
-        if fit is not None and fit[2] <= MAX_ARC_RADIUS_M and arc_residual(near, fit) <= c.arc_residual_m:
-            reach = float(np.max(np.hypot(near[:, 0] - fit[0], near[:, 1] - fit[1])))
-            return fit[0], fit[1], max(fit[2] + c.pad_m, reach)
+        d = np.hypot(pts[:, 0] - extreme[0], pts[:, 1] - extreme[1])
+        for k in SIDE_REACH_LINKS:
+            near = pts[d <= k * c.link]
+            fit = fit_circle(near) if len(near) >= 5 else None
+            if fit is not None and fit[2] <= MAX_ARC_RADIUS_M and arc_residual(near, fit) <= c.arc_residual_m:
+                reach = float(np.max(np.hypot(near[:, 0] - fit[0], near[:, 1] - fit[1])))
+                return fit[0], fit[1], max(fit[2] + c.pad_m, reach)
         return sh.circle
 
     def _usable(self, view, pose, bear, rng) -> list:
