@@ -179,6 +179,27 @@ def test_step_masks_a_contour_and_refuses_a_bad_one(small_tables):
         assert r.status == Status.INVALID_OBSTACLES and "contour" in r.message, (bad, r.message)
 
 
+def test_a_contour_is_masked_the_same_from_the_cache_and_a_moved_one_is_not_stale(small_tables):
+    """The step keeps each contour's chain and enclosing circle (Controller._contour_shapes):
+    the same contour again gives the same decision as a fresh controller; a contour moved by
+    a hair is a new one; the cache stays bounded."""
+    from asmpc.online import Controller
+    from asmpc.online.contour_circles import enclosing_circle, polyline_chain
+    c = Controller(small_tables, budget_us=1e7)
+    wall = np.column_stack([np.full(40, 1.2), np.linspace(-4, 4, 40)])
+    s, t = (0.0, 0.0, 0.0), (6.0, 0.0, 0.0)
+    a, b = c.step(s, t, contours=[wall]), c.step(s, t, contours=[wall])
+    fresh = Controller(small_tables, budget_us=1e7).step(s, t, contours=[wall])
+    assert a.index == b.index == fresh.index and a.status == b.status == fresh.status
+    moved = wall + np.array([1.5, 0.0])
+    chains, encl = c._contour_shapes([wall, moved])
+    np.testing.assert_array_equal(chains, np.vstack([polyline_chain(wall), polyline_chain(moved)]))
+    np.testing.assert_allclose(encl, [enclosing_circle(wall), enclosing_circle(moved)])
+    for k in range(3 * Controller.CONTOUR_CACHE):
+        c._contour_shapes([wall + k * 1e-3])
+    assert len(c._contours) <= Controller.CONTOUR_CACHE
+
+
 def test_manager_modules_follow_the_runtime_dependency_rule():
     code = ("import sys, asmpc.online.obstacle_manager, asmpc.online.contours, asmpc.online.automata.system; "
             "print(sorted({m.split('.')[0] for m in sys.modules} & {'jax', 'scipy', 'osqp', 'click', 'matplotlib'}))")

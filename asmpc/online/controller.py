@@ -210,6 +210,7 @@ class Controller:
             raise ValueError(f"budget_us must be a positive number of microseconds, got {budget_us!r}")
         self._call_budget_us = self.budget_us        # this step's budget (step(..., budget_us=))
         self._call_keep_m = self.obstacle_margin_m   # what the escape maneuvers keep (step(..., safety_distance_m=))
+        self._contours = {}                           # polyline -> (chain, enclosing circle): _contour_shapes
         self._tail_ns = 50_000.0                      # running estimate of the step's tail after its cuts [ns]
         if self.chunk_size < 1:
             raise ValueError(f"chunk_size must be >= 1, got {chunk_size!r}")
@@ -965,8 +966,7 @@ class Controller:
                                       f"contours must be an iterable of polylines of (x, y) points of real "
                                       f"finite numbers: {why}")
             if polys is not None:
-                chains = np.vstack([polyline_chain(p) for p in polys])
-                encl = np.array([enclosing_circle(p) for p in polys], dtype=float).reshape(-1, 3)
+                chains, encl = self._contour_shapes(polys)
                 detour_src = encl if obs is None else np.vstack([obs, encl])
                 obs = chains if obs is None else np.vstack([obs, chains])
         notes = self._select(full) if self._multi else ""
@@ -1201,6 +1201,27 @@ class Controller:
         det.add_many(np.column_stack([bx[idx], by[idx]]), R[idx], tx, ty)
         return det.penalty
 
+    #: contours whose chain and enclosing circle are kept (a sensor's contours stay the same
+    #: from one sweep to the next, and the step is called several times per sweep)
+    CONTOUR_CACHE = 128
+
+    def _contour_shapes(self, polys):
+        """The chain circles (k, 3) and enclosing circles (m, 3) [m] of the polylines ``polys``
+        (parsed: float arrays), each computed once per distinct polyline (~100 µs a step saved
+        where a sensor's contours are passed)."""
+        cache = self._contours
+        chains, encl = [], []
+        for p in polys:
+            key = (p.shape, p.tobytes())
+            got = cache.get(key)
+            if got is None:
+                if len(cache) >= self.CONTOUR_CACHE:
+                    cache.clear()
+                got = cache[key] = (polyline_chain(p), enclosing_circle(p))
+            chains.append(got[0])
+            encl.append(got[1])
+        return np.vstack(chains), np.array(encl, dtype=float).reshape(-1, 3)
+
     def _formation_cost(self, s, attract, drift=None):
         """Σ_k w_k |p_end − a_k|² (N,) over the cloud's end positions (the nearest slice's,
         controller order; the vehicle at ``s``, drifted by ``drift`` · Δ) [cost units].
@@ -1287,6 +1308,9 @@ class Controller:
         current in the body frame [m/s] or None. Returns (J, index, escape penalty) of the pick."""
         setup = self._escape_setup(s, obs, keep)
         if setup is None:
+            return best_j, best_i, 0.0
+        if work_ns() + max(self._esc_ns, self._esc_peak_ns) > deadline:
+            cut.append("escape test on 0 of the points")      # not even one batch fits: no sort
             return best_j, best_i, 0.0
         obs_b, corners = setup
         J = self._jall
