@@ -608,8 +608,9 @@ def _campaign_or_replay(cfg, ctl, tables, config, scenario, tables_path, as_json
     if run_index is not None:
         if not 0 <= run_index:
             _fail(f"--run-index {run_index}: expected a run index >= 0")
-        if monte_carlo is not None and run_index >= monte_carlo:
-            _fail(f"--run-index {run_index}: not a run of a {monte_carlo}-run campaign (0..{monte_carlo - 1})")
+        if run_index >= runs:              # --monte-carlo N, else the campaign's own runs
+            src = "--monte-carlo" if monte_carlo is not None else f"{scenario}: campaign.runs"
+            _fail(f"--run-index {run_index}: not a run of a {runs}-run campaign (0..{runs - 1}; {src} = {runs})")
         for flag, given in (("--workers", workers), ("--executor", executor)):
             if given is not None:
                 _fail(f"{flag}: --run-index flies one run here, in this process")

@@ -80,8 +80,13 @@ def _fmt(x) -> str:
     return f"{x:g}" if isinstance(x, float) else str(x)
 
 
-def _did_you_mean(name: str, candidates) -> str | None:
-    m = difflib.get_close_matches(name, sorted(candidates), n=1, cutoff=0.7)
+#: how close (difflib ratio) an unread key must be to a missing required one to be reported as
+#: its misspelling ("strat" 0.8, "stat" 0.89 for "start"; "target" 0.73 is not)
+MISSPELT_CUTOFF = 0.8
+
+
+def _did_you_mean(name: str, candidates, cutoff: float = 0.7) -> str | None:
+    m = difflib.get_close_matches(name, sorted(candidates), n=1, cutoff=cutoff)
     return m[0] if m else None
 
 
@@ -101,7 +106,9 @@ class _Reader:
     def _missing(self, name, expected):
         """A required key is absent: report a close misspelling as the unknown key it is."""
         unused = [k for k in self.data if k not in self.used and isinstance(k, str)]
-        close = _did_you_mean(name, unused)
+        # closer than for an unknown key: a key not read yet may be another valid one
+        # ("target" is 0.73 like "start"; a missing start was reported as a misspelt target)
+        close = _did_you_mean(name, unused, cutoff=MISSPELT_CUTOFF)
         if close is not None:
             return ConfigError(self.source, self.key(close), self.data[close],
                                f"no such key (did you mean {name!r}? {self.key(name)} is required)")

@@ -141,6 +141,10 @@ def test_bad_scenarios(default_config):
         load_scenario_config("s.toml", text=text.replace("sim_dt_s = 0.01", "sim_dt_s = 1.0"), segment_s=seg)
     with pytest.raises(ConfigError, match=r"mission\.strat = .*did you mean 'start'"):
         load_scenario_config("s.toml", text=text.replace("start = ", "strat = "))
+    # a missing start is missing, not a misspelt target (a valid key not read yet)
+    no_start = "\n".join(line for line in text.splitlines() if not line.startswith("start = "))
+    with pytest.raises(ConfigError, match=r"mission\.start = <missing>: expected a value \(required\)"):
+        load_scenario_config("s.toml", text=no_start)
     with pytest.raises(ConfigError, match=r"mission\.start = \[1e\+300"):
         load_scenario_config("s.toml", text=text.replace("start = [0.0, 0.0, 0.0]", "start = [1e300, 0.0, 0.0]"))
     # a [campaign] table belongs to asmpc.campaign: accepted here

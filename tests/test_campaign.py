@@ -281,6 +281,7 @@ def test_cli_campaigns_that_no_run_could_fly_exit_2(default_build, tmp_path, bod
     (["--executor", "dask://127.0.0.1:notaport"], "PORT"),
     (["--executor", "dask://127.0.0.1"], "PORT"),
     (["--run-index", "7", "--monte-carlo", "5"], "--run-index"),
+    (["--run-index", "100000"], "campaign.runs"),             # beyond the campaign's own runs
     (["--run-index", "1", "--workers", "2"], "--workers"),
 ])
 def test_cli_more_bad_campaign_options_exit_2(default_build, extra, needle):
