@@ -1091,8 +1091,7 @@ class Controller:
         if escaping and best_i >= 0 and math.isfinite(best_j):
             cur_b = (cb * cx + sb * cy, -sb * cx + cb * cy) if drifting else None
             best_j, best_i, esc_pen = self._escape_pick(s, esc_obs, self._call_keep_m, cur_b, deadline, cut,
-                                                        best_j, best_i,
-                                                        tx, ty)
+                                                        best_j, best_i, tx, ty)
         tail0 = work_ns()                               # the cuts are over: what follows is the tail
         best_k = None
         if entries is not None:
