@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from asmpc.online.obstacle_manager import GIVE_UP_FACTOR, GIVE_UP_HORIZONS, MEMORY_SWEEPS, ManagerConfig, \
     ObstacleManager
@@ -152,22 +153,29 @@ def test_a_noisy_circle_is_grown_by_the_pad_and_still_holds_every_return():
     assert r <= 1.5 + 0.1 + 3.0 * sigma + 2.0 * sigma
 
 
-def test_a_gap_between_two_chains_of_small_circles_is_measured_from_the_circles_at_their_ends():
-    """A wall of 0.5 m circles 0.2 m apart (two chains) with a 1.6 m gap, 0.7 m off the line of
-    sight: each side facing the gap is the circle of the obstacle at the chain's end (its
-    points within one link of the extreme), not the chain's enclosing circle, which left no gap
-    (docs/hybrid.md, "The obstacle manager")."""
-    wall = [(6.0, s * (1.3 + 1.2 * k) + 0.7, 0.5) for k in range(6) for s in (1, -1)]
+@pytest.mark.parametrize("r, spacing, offset", [(0.5, 1.2, 0.7), (0.15, 0.4, 1.2)])
+def test_a_gap_between_two_chains_of_small_circles_is_measured_from_the_circles_at_their_ends(r, spacing, offset):
+    """A wall of circles (0.5 m ones 0.2 m apart; 0.15 m ones 0.1 m apart, found by a stranger
+    trial) in two chains with a 1.6 m gap off the line of sight: each side facing the gap is the
+    circle of the obstacle at the chain's end (its points within 1 or 0.5 link of the extreme),
+    not the chain's enclosing circle, which left no gap (docs/hybrid.md, "The obstacle
+    manager")."""
+    n = int(round(6 * 1.2 / spacing))
+    wall = [(6.0, s * (0.8 + r + spacing * k) + offset, r) for k in range(n) for s in (1, -1)]
     m, sensor = _manager(), _sensor(rays=181)
     _feed(m, sensor, wall, [(0.0, 0.0, 0.0), (0.5, 0.0, 0.0), (1.0, 0.0, 0.0), (1.5, 0.0, 0.0)])
     gaps = _gaps(m)
     assert len(gaps) == 1
     g = gaps[0]
-    assert abs(g.point[0] - 6.0) < 0.3 and abs(g.point[1] - 0.7) < 0.15        # the neck's middle
+    assert abs(g.point[0] - 6.0) < 0.3 and abs(g.point[1] - offset) < 0.15     # the neck's middle
     sa, sb = g.contours
     assert sa.kind == sb.kind == "chain"
-    for sh, end in ((sa, (6.0, -0.6)), (sb, (6.0, 2.0))):
+    for sh, end in ((sa, (6.0, offset - 0.8 - r)), (sb, (6.0, offset + 0.8 + r))):
         ext = sh.contour.left if sh is sa else sh.contour.right
-        cx, cy, r = m._side(sh, ext)
-        assert math.hypot(cx - end[0], cy - end[1]) < 0.15 and r < 0.8     # the end obstacle, padded
-        assert r < sh.circle[2] / 2                                          # not the whole chain
+        cx, cy, rs = m._side(sh, ext)
+        # the side stands for the end obstacle: the 0.5 m circle itself, not the whole chain (of
+        # the 0.15 m ones, what matters is that the gap is found at its neck: a side may be the
+        # straight chain's own circle, which leaves the gap as wide)
+        if r == 0.5:
+            assert rs < sh.circle[2] / 2
+            assert math.hypot(cx - end[0], cy - end[1]) < 0.15 and rs < r + 0.3

@@ -36,7 +36,7 @@ of one full sweep of the forward range sensor, world points [m]):
      gap means no passage) *and* the gap between the two sides exceeds 2 max(d_s, margin) — the
      formula as written does not involve the gap's width (docs/hybrid.md). A side is the
      contour's circle, or for a chain the arc circle of its points near the facing extreme
-     (within 2 links, else within 1: the obstacle at that end, unseen flank included), else the
+     (within 2 links, else 1, else 0.5: the obstacle at that end, unseen flank included), else the
      chain's enclosing circle. Its
      crossover point is the middle of the gap on the line between the two sides' centres (half
      the gap from each), and the point flown to lies beyond it, max(d_s, margin) + the
@@ -119,8 +119,9 @@ MIN_ARC_SPAN_RAD = math.radians(60.0)
 
 #: how far from a chain's extreme [links] the points of its side circle are taken, tried in
 #: turn until they fit one arc: the obstacle at that end alone (in a wall of small circles the
-#: first reach also takes in the next one, and the side fell back to the whole chain's circle)
-SIDE_REACH_LINKS = (2.0, 1.0)
+#: first reach also takes in the next one, and the side fell back to the whole chain's circle;
+#: circles of 0.15 m radius 0.1 m apart need the third)
+SIDE_REACH_LINKS = (2.0, 1.0, 0.5)
 
 
 def _arc_span(points, circle) -> float:
@@ -386,7 +387,7 @@ class ObstacleManager:
         """The circle (cx, cy, r) [m] standing for a contour's side facing a gap, at its extreme
         point ``extreme``: a circle contour's own circle; for a chain, the Kåsa circle of its
         points within 2 links of that extreme when they are an arc of one, else of those within
-        1 link (:data:`SIDE_REACH_LINKS`) (the obstacle at that
+        1 link, else 0.5 (:data:`SIDE_REACH_LINKS`) (the obstacle at that
         end, its unseen flank included), else the circle that contains the whole chain (no gap
         is trusted next to a shape nothing is known of)."""
         if sh.kind == "circle":
