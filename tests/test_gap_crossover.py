@@ -179,3 +179,23 @@ def test_a_gap_between_two_chains_of_small_circles_is_measured_from_the_circles_
         if r == 0.5:
             assert rs < sh.circle[2] / 2
             assert math.hypot(cx - end[0], cy - end[1]) < 0.15 and rs < r + 0.3
+
+
+def test_a_short_arc_is_a_chain_not_a_circle_its_radius_cannot_tell():
+    """A contour spanning under MIN_FIT_SPAN_RAD of its fitted circle is masked as a chain: the
+    radius of a short arc is ill-determined (a 1.1 m obstacle seen from the side came out as a
+    7.8 m circle holding the target: an abort at 2 s, unicycle campaign seed 5 run 28). Half of a
+    small circle, seen from outside, stays a circle."""
+    from asmpc.online.contours import Contour
+    m = _manager()
+
+    def contour(cx, cy, r, a0, a1):
+        a = np.linspace(a0, a1, 25)
+        p = np.column_stack([cx + r * np.cos(a), cy + r * np.sin(a)])
+        return Contour(p, tuple(p[0]), tuple(p[-1]), tuple(p.mean(axis=0)), 0.0, 0.0)
+
+    half = math.radians(12.0)                            # a 24° arc (the minimum: 30°)
+    short = m._shape(contour(8.0, 0.0, 7.8, math.pi - half, math.pi + half), (-3.0, 0.0, 0.0))
+    assert short.kind == "chain"
+    wide = m._shape(contour(2.0, 0.0, 0.8, 0.5 * math.pi, 1.5 * math.pi), (-3.0, 0.0, 0.0))
+    assert wide.kind == "circle" and abs(wide.circle[2] - 0.9) < 0.05          # grown by the pad

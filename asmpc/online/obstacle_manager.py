@@ -115,6 +115,10 @@ MAX_GAPS = 64
 MAX_ARC_RADIUS_M = 10.0
 #: ... and the arc spans at least this angle about the centre [rad] (or the centre lies beyond it)
 MIN_ARC_SPAN_RAD = math.radians(60.0)
+#: a contour is taken for a circle only when its points span at least this much of the fitted
+#: circle: a short arc leaves the radius ill-determined (a 1.1 m obstacle seen from the side
+#: once came out as a 7.8 m circle that held the target, and the mission aborted at 2 s)
+MIN_FIT_SPAN_RAD = math.radians(30.0)
 
 
 #: how far from a chain's extreme [links] the points of its side circle are taken, tried in
@@ -350,9 +354,10 @@ class ObstacleManager:
 
     def _shape(self, contour, pose) -> Optional["Shape"]:
         """A contour as the step will mask it: its Kåsa circle when the contour is an arc of it
-        (rms residual within ``arc_residual_m``, radius at most MAX_ARC_RADIUS_M, and the centre
-        beyond the points seen from the vehicle or the arc spanning MIN_ARC_SPAN_RAD of it:
-        a vehicle beside or past an obstacle sees its far side closer than the centre; grown by the pad and to contain every point), else a chain along the
+        (rms residual within ``arc_residual_m``, radius at most MAX_ARC_RADIUS_M, the arc
+        spanning MIN_FIT_SPAN_RAD of it, and the centre beyond the points seen from the vehicle
+        or the arc spanning MIN_ARC_SPAN_RAD: a vehicle beside or past an obstacle sees its far
+        side closer than the centre; grown by the pad and to contain every point), else a chain along the
         polyline (walls, clusters of several obstacles) with the circle that contains it for
         the detour cost."""
         pts = contour.points
@@ -364,7 +369,8 @@ class ObstacleManager:
             cen = pts.mean(axis=0)
             vx, vy = float(pose[0]), float(pose[1])
             beyond = math.hypot(fit[0] - vx, fit[1] - vy) > math.hypot(cen[0] - vx, cen[1] - vy)
-            if beyond or _arc_span(pts, fit) >= MIN_ARC_SPAN_RAD:
+            span = _arc_span(pts, fit)
+            if span >= MIN_FIT_SPAN_RAD and (beyond or span >= MIN_ARC_SPAN_RAD):
                 reach = float(np.max(np.hypot(pts[:, 0] - fit[0], pts[:, 1] - fit[1])))
                 return Shape("circle", (fit[0], fit[1], max(fit[2] + pad, reach)), pts, contour)
         enc = contour_circle(pts, pose, pad_m=pad)
