@@ -101,3 +101,44 @@ def test_grid_rejects_degenerate_axes():
         GridSpec((0.0,), (1.0,), (1,), (False,))
     with pytest.raises(ValueError, match="must exceed"):
         GridSpec((1.0,), (1.0,), (3,), (False,))
+
+
+PERIODIC = [
+    GridSpec((-1.0, -2.0, -np.pi), (3.0, 2.0, np.pi), (5, 7, 8), (False, False, True)),
+    GridSpec((-3.0, -3.0, -np.pi, 0.8, -0.6), (3.0, 3.0, np.pi, 1.9, 0.6), (5, 6, 6, 4, 5),
+             (False, False, True, False, False)),
+]
+
+
+@pytest.mark.parametrize("grid", GRIDS + PERIODIC, ids=lambda g: f"{g.ndim}d{'p' if any(g.periodic) else ''}")
+def test_one_point_in_python_floats_is_the_numpy_pass_to_the_bit(grid):
+    """interpolate_point (the runtime's value() and small values() batches) does the numpy
+    pass's operations in its order: the same bits, on random points inside and outside the
+    grid, on nodes and on cell faces (tied fractions), and across the periodic seam."""
+    rng = np.random.default_rng(7 + grid.ndim)
+    it = SimplexInterpolator(grid)
+    table = it.pad(rng.normal(size=grid.shape))
+    lo, hi, h = np.asarray(grid.lower), np.asarray(grid.upper), np.asarray(grid.spacing)
+    pts = lo + (hi - lo) * rng.uniform(-0.2, 1.2, (600, grid.ndim))
+    pts[:100] = lo + h * rng.integers(0, 3, (100, grid.ndim))                  # nodes
+    pts[100:200] = lo + h * (rng.integers(0, 3, (100, grid.ndim)) + 0.5)       # all fractions tied
+    pts[200:250, 0] = pts[200:250, 1 % grid.ndim]                                # some ties across axes
+    ref = it(table, np.ascontiguousarray(pts.T))
+    one = np.array([it.interpolate_point(table, p) for p in pts])
+    assert np.array_equal(ref, one)
+
+
+def test_the_runtime_values_of_a_few_states_are_its_values_of_many(small_tables):
+    """Controller.values: point by point up to VALUES_BY_POINT states, one numpy pass beyond;
+    the same numbers either way, and value() agrees."""
+    from asmpc.online import Controller
+    c = Controller(small_tables)
+    rng = np.random.default_rng(3)
+    S = np.column_stack([rng.uniform(-4, 4, 40), rng.uniform(-4, 4, 40), rng.uniform(-3, 3, 40)])
+    t = (1.0, -0.5, 0.3)
+    many = c.values(S, t)
+    few = np.concatenate([c.values(S[k:k + 4], t) for k in range(0, 40, 4)])
+    one = np.array([c.value(s, t) for s in S])
+    assert len(S) > Controller.VALUES_BY_POINT >= 4
+    assert np.array_equal(many, few, equal_nan=True) and np.array_equal(many, one, equal_nan=True)
+    assert np.isfinite(many).sum() > 30

@@ -22,6 +22,7 @@ the DP):
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 
@@ -92,6 +93,44 @@ class SimplexInterpolator:
         self._pi = np.array([i for i, _ in self._pairs], dtype=np.int64)
         self._pj = np.array([j for _, j in self._pairs], dtype=np.int64)
         self._bits = xp.asarray((1 << np.arange(len(self._pairs))).astype(dtype))
+        self._scalar = None          # interpolate_point's constants (Python lists), on first use
+
+    def interpolate_point(self, padded_values, q) -> float:
+        """:meth:`__call__` for one point ``q`` (n,) [state units], in Python floats: the same
+        operations in the same order, so the same result to the bit (tests/test_simplex.py), at
+        a few µs instead of the ~100 µs of numpy's per-call set-up on one column (a crossover
+        choice weighs a handful of points). numpy tables only; ``q`` must be finite."""
+        c = self._scalar
+        if c is None:
+            lo, inv = self.lower.tolist(), self.inv_spacing.tolist()
+            per = [bool(v) for v in self.periodic]
+            shape = [float(v) for v in self.grid.shape]
+            big = 2.0 ** 40
+            c = self._scalar = (lo, inv, per, [v - 1.0 for v in shape],
+                                [v if pv else big for v, pv in zip(shape, per)],
+                                [1.0 / (v if pv else big) for v, pv in zip(shape, per)],
+                                [v - 1.0 if pv else v - 2.0 for v, pv in zip(shape, per)],
+                                [int(v) for v in self.padded_strides], range(self.grid.ndim))
+        lo, inv, per, hi, period, inv_period, bmax, pstr, axes = c
+        f, flat = [], 0
+        for i in axes:
+            g = (float(q[i]) - lo[i]) * inv[i]
+            if not per[i]:
+                g = min(max(g, 0.0), hi[i])
+            g = g - period[i] * math.floor(g * inv_period[i])
+            b = min(float(math.floor(g)), bmax[i])
+            f.append(g - b)
+            flat += int(b) * pstr[i]
+        order = sorted(axes, key=lambda i: (-f[i], i))       # descending; ties: the lower axis first
+        item = padded_values.item
+        v = item(flat)
+        out = v
+        for i in order:
+            flat += pstr[i]
+            w = item(flat)
+            out = out + f[i] * (w - v)
+            v = w
+        return out
 
     def stencil(self, points):
         """Padded flat vertex indices and weights, both (n+1, N), for ``points`` (n, N)."""

@@ -564,9 +564,14 @@ class Controller:
                 table = self._VTp[j]
             elif time_to_go_s is not None:
                 return math.nan
-            return float(self._interp(table, np.array(e, dtype=float).reshape(-1, 1))[0])
+            return float(self._interp.interpolate_point(table, e))      # the same bits, ~5x faster
         except Exception:
             return math.nan
+
+    #: up to this many states, :meth:`values` interpolates point by point in Python floats
+    #: (~6-10 µs each, the numpy pass's result to the bit) rather than in one numpy pass (~35 µs
+    #: of set-up whatever the number)
+    VALUES_BY_POINT = 8
 
     def values(self, states, target: PoseLike) -> np.ndarray:
         """:meth:`value` for many states at once (k, n) towards one ``target``: one interpolation
@@ -591,7 +596,13 @@ class Controller:
                 Q = np.stack([E[j] if rel else S[:, j] for rel, j in self._qmap])      # (grid axes, k)
                 ok = np.isfinite(S).all(axis=1) & self._grid_bounds.contains_columns(Q)
             if ok.any():
-                out[ok] = self._interp(table, np.ascontiguousarray(Q[:, ok]))
+                idx = np.flatnonzero(ok)
+                if len(idx) <= self.VALUES_BY_POINT:     # a few: point by point (the same bits)
+                    Qt = Q.T.tolist()
+                    for j in idx.tolist():
+                        out[j] = self._interp.interpolate_point(table, Qt[j])
+                else:
+                    out[ok] = self._interp(table, np.ascontiguousarray(Q[:, ok]))
             return out
         except Exception:
             return np.full(len(np.atleast_2d(np.asarray(states, dtype=object))), math.nan)
