@@ -97,8 +97,8 @@ class SimplexInterpolator:
 
     def interpolate_point(self, padded_values, q) -> float:
         """:meth:`__call__` for one point ``q`` (n,) [state units], in Python floats: the same
-        operations in the same order, so the same result to the bit (tests/test_simplex.py), at
-        a few µs instead of the ~100 µs of numpy's per-call set-up on one column (a crossover
+        operations in the same order, so the same result to the bit (tests/test_simplex.py), in
+        6-10 µs instead of the 35-45 µs of numpy's per-call set-up on one column (a crossover
         choice weighs a handful of points). numpy tables only; ``q`` must be finite."""
         c = self._scalar
         if c is None:

@@ -598,9 +598,8 @@ class Controller:
             if ok.any():
                 idx = np.flatnonzero(ok)
                 if len(idx) <= self.VALUES_BY_POINT:     # a few: point by point (the same bits)
-                    Qt = Q.T.tolist()
-                    for j in idx.tolist():
-                        out[j] = self._interp.interpolate_point(table, Qt[j])
+                    for j, q in zip(idx.tolist(), Q[:, idx].T.tolist()):
+                        out[j] = self._interp.interpolate_point(table, q)
                 else:
                     out[ok] = self._interp(table, np.ascontiguousarray(Q[:, ok]))
             return out

@@ -364,15 +364,14 @@ class ObstacleManager:
         pad = self.config.pad_m
         if len(pts) == 0:
             return None
-        fit = fit_circle(pts) if len(pts) >= 3 else None
-        if fit is not None and fit[2] <= MAX_ARC_RADIUS_M and arc_residual(pts, fit) <= self.config.arc_residual_m:
+        fit = self._arc_fit(pts, 3)
+        if fit is not None:
             cen = pts.mean(axis=0)
             vx, vy = float(pose[0]), float(pose[1])
             beyond = math.hypot(fit[0] - vx, fit[1] - vy) > math.hypot(cen[0] - vx, cen[1] - vy)
             span = _arc_span(pts, fit)
             if span >= MIN_FIT_SPAN_RAD and (beyond or span >= MIN_ARC_SPAN_RAD):
-                reach = float(np.max(np.hypot(pts[:, 0] - fit[0], pts[:, 1] - fit[1])))
-                return Shape("circle", (fit[0], fit[1], max(fit[2] + pad, reach)), pts, contour)
+                return Shape("circle", self._grown(pts, fit), pts, contour)
         enc = contour_circle(pts, pose, pad_m=pad)
         return None if enc is None else Shape("chain", enc, pts, contour)
 
@@ -393,9 +392,9 @@ class ObstacleManager:
         """The circle (cx, cy, r) [m] standing for a contour's side facing a gap, at its extreme
         point ``extreme``: a circle contour's own circle; for a chain, the Kåsa circle of its
         points within 2 links of that extreme when they are an arc of one, else of those within
-        1 link, else 0.5 (:data:`SIDE_REACH_LINKS`) (the obstacle at that
-        end, its unseen flank included), else the circle that contains the whole chain (no gap
-        is trusted next to a shape nothing is known of)."""
+        1 link, else 0.5 (:data:`SIDE_REACH_LINKS`): the obstacle at that end, its unseen flank
+        included; else the circle that contains the whole chain (no gap is trusted next to a
+        shape nothing is known of)."""
         if sh.kind == "circle":
             return sh.circle
         c = self.config
@@ -403,11 +402,23 @@ class ObstacleManager:
         d = np.hypot(pts[:, 0] - extreme[0], pts[:, 1] - extreme[1])
         for k in SIDE_REACH_LINKS:
             near = pts[d <= k * c.link]
-            fit = fit_circle(near) if len(near) >= 5 else None
-            if fit is not None and fit[2] <= MAX_ARC_RADIUS_M and arc_residual(near, fit) <= c.arc_residual_m:
-                reach = float(np.max(np.hypot(near[:, 0] - fit[0], near[:, 1] - fit[1])))
-                return fit[0], fit[1], max(fit[2] + c.pad_m, reach)
+            fit = self._arc_fit(near, 5)
+            if fit is not None:
+                return self._grown(near, fit)
         return sh.circle
+
+    def _arc_fit(self, pts, least: int):
+        """The Kåsa circle of ``pts`` when they are an arc of it (at least ``least`` points, radius
+        at most MAX_ARC_RADIUS_M, rms residual within ``arc_residual_m``), else None."""
+        fit = fit_circle(pts) if len(pts) >= least else None
+        if fit is not None and fit[2] <= MAX_ARC_RADIUS_M and arc_residual(pts, fit) <= self.config.arc_residual_m:
+            return fit
+        return None
+
+    def _grown(self, pts, fit) -> tuple:
+        """``fit`` grown by the pad and to contain every point of ``pts`` (cx, cy, r) [m]."""
+        reach = float(np.max(np.hypot(pts[:, 0] - fit[0], pts[:, 1] - fit[1])))
+        return fit[0], fit[1], max(fit[2] + self.config.pad_m, reach)
 
     def _usable(self, view, pose, bear, rng) -> list:
         c = self.config
