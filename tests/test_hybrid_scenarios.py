@@ -277,3 +277,29 @@ def test_a_narrow_passable_gap_is_taken_with_the_escape_test_run_in_full(default
     through = [e for e in js["transitions"] if e["automaton"] == "supervisor"]
     assert [e["to"] for e in through[:3]] == ["explore", "collision_avoidance", "normal_mpc"]
     _check_log(js)
+
+
+def test_an_obstacle_whose_sides_lie_near_the_sensors_range_is_not_a_wall_without_passage(
+        default_build, default_config, tmp_path):
+    """A 2 m circle first seen with its sides beyond max range - (margin + d_s + pad + keep):
+    they are unresolved only by range, so the reading waits RANGE_HOLD_SWEEPS more sweep periods
+    before concluding "no crossover point", the vehicle closes in, and the sides resolve
+    (found by a stranger trial: it aborted at 2.0 s on every seed)."""
+    import dataclasses
+    from asmpc.config import load_scenario_config
+    from asmpc.online import Controller, load_tables
+    from asmpc.sim import run_mission
+    text = ("[mission]\nstart = [0.0, 0.0, 0.0]\ntarget = [14.0, 0.0, 0.0]\nposition_tolerance_m = 0.25\n"
+            "heading_tolerance_rad = 0.2\ntime_limit_s = 60.0\nsim_dt_s = 0.01\narea_m = [0.0, 17.0, -6.0, 6.0]\n"
+            "[[obstacles]]\ncenter = [9.8, 0.0]\nradius = 2.0\n"
+            "[sensor]\nsweep_period_s = 0.5\nmax_range_m = 8.0\nrays = 91\nnoise_std_m = 0.02\ndropout_p = 0.05\n"
+            "seed = 1\ncircle_pad_m = 0.1\nsafety_distance_m = 0.3\n")
+    p = tmp_path / "at_range.toml"
+    p.write_text(text)
+    base = load_scenario_config(p)
+    ctl = Controller(load_tables(default_build.path))
+    for seed in (1, 2):
+        sc = dataclasses.replace(base, sensor={**base.sensor, "seed": seed})
+        js = run_mission(ctl, default_config.model, default_config.cost, sc).to_json_dict()
+        assert js["final_mode"] == "destination_reached", (seed, js["stop_reason"])
+        assert js["collisions"] == 0 and js["min_clearance_m"] >= js["safety_distance_m"]

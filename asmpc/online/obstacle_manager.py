@@ -121,6 +121,11 @@ MIN_ARC_SPAN_RAD = math.radians(60.0)
 MIN_FIT_SPAN_RAD = math.radians(30.0)
 
 
+#: sweep periods a reading with no crossover point waits longer before it concludes when a side
+#: in view is unresolved only because its extreme lies near the maximum range (context)
+RANGE_HOLD_SWEEPS = 2
+
+
 #: how far from a chain's extreme [links] the points of its side circle are taken, tried in
 #: turn until they fit one arc: the obstacle at that end alone (in a wall of small circles the
 #: first reach also takes in the next one, and the side fell back to the whole chain's circle;
@@ -227,6 +232,7 @@ class ObstacleManager:
         self._v_cache: dict = {}             # (candidate x, y, target x, y) -> V from the candidate
         self._chain_pts = np.zeros((0, 2))   # every chain contour's points, for the clearance tests
         self._view_ext: Optional[list] = None   # extreme points of the contours in view at the last sweep
+        self._range_unresolved = False          # a side in view unresolved only by the maximum range
         self._view_fixed_since: Optional[float] = None
         self._cand_prev: list = []              # this sweep's fresh crossover points, for the next
         self._cand_fixed_since: Optional[float] = None
@@ -266,6 +272,7 @@ class ObstacleManager:
         bear = np.array([r.bearing_rad for r in rets], float)
         tol2 = (1.5 * c.resolution_m) ** 2 + 1e-12
         view = []
+        self._range_unresolved = False
         px, py = pts[:, 0:1], pts[:, 1:2]
         for sh in self.shapes:
             dx, dy = px - sh.points[:, 0], py - sh.points[:, 1]
@@ -278,7 +285,10 @@ class ObstacleManager:
                 far = c.max_range_m - (c.margin_m + c.safety_distance_m + c.pad_m + c.keep_m)
                 rr = math.hypot(sh.contour.right[0] - pose[0], sh.contour.right[1] - pose[1]) > far
                 rl = math.hypot(sh.contour.left[0] - pose[0], sh.contour.left[1] - pose[1]) > far
-                view.append((sh, bool((b <= -self._edge).any()) or rr, bool((b >= self._edge).any()) or rl))
+                er, el = bool((b <= -self._edge).any()), bool((b >= self._edge).any())
+                # unresolved by range alone: resolved as the vehicle closes in (context)
+                self._range_unresolved |= (rr and not er) or (rl and not el)
+                view.append((sh, er or rr, el or rl))
         self._fixed_in_view([sh.contour for sh, _, _ in view], pose, t)
         if view:
             fresh = self._usable(view, pose, bear, np.array([r.range_m for r in rets], float))
@@ -526,8 +536,11 @@ class ObstacleManager:
         # the reading concludes once it held still for one sweep period; with no crossover point
         # (which aborts the mission) only after a second one: a point seen on the next sweep
         # (a gap resolved as the vehicle closes in, the way to the target opening) counts
-        if place == "read_contour" and not self._detected and \
-                self.fixed_s(t) >= (1 if n > 0 else 2) * c.T_rd_s - 1e-9:
+        # (a side unresolved only because its extreme lies near the maximum range is resolved as
+        # the vehicle closes in: then "no crossover point" waits RANGE_HOLD_SWEEPS more sweep
+        # periods, not longer: a vehicle that turns away meanwhile loses the obstacle from view)
+        need = 1 if n > 0 else 2 + (RANGE_HOLD_SWEEPS if self._range_unresolved else 0)
+        if place == "read_contour" and not self._detected and self.fixed_s(t) >= need * c.T_rd_s - 1e-9:
             self._detected = True
         reading = place == "read_contour" and self._read_since is not None
         return {"T_rd_s": c.T_rd_s, "delta_s": c.delta_s, "time_in_range_s": max(in_range, 0.0),
