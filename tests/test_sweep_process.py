@@ -130,7 +130,10 @@ def test_sensor_sweeps_process_flies_the_same_mission_and_reports_its_times(defa
     assert h["sweep_processing"] == "process" and h["sweep_errors"] == []
     assert len(h["sweeps"]) == len(one.hybrid["sweeps"]) > 0          # the sweep poses, as inline
     assert len(h["_adopt_us"]) == len(h["_sweep_us"]) == len(one.hybrid["_sweep_us"]) > 0
-    assert all(p >= a for p, a in zip(h["_pre_step_us"], h["_decision_hybrid_us"]))
+    # a sweep's result is adopted and its contours prepared when it arrives, not in a decision
+    assert h["_pre_step_us"] == h["_decision_hybrid_us"]
+    assert len(h["_arrival_us"]) == len(h["_adopt_us"]) and all(
+        ar >= ad for ar, ad in zip(h["_arrival_us"], h["_adopt_us"]))
     assert one.hybrid["sweep_processing"] == "inline" and one.hybrid["_adopt_us"] == []
 
 
@@ -169,3 +172,19 @@ def test_the_crossover_choice_with_batched_values_is_the_same_choice():
         assert pa == pb == pc
         chosen += pa is not None
     assert chosen > 0 and calls and max(calls) > 1          # several candidates weighed in one call
+
+
+def test_adopt_prepares_the_snapshot_contours_on_the_controllers(small_tables):
+    """adopt(manager, snap, prepare=[controller]): the snapshot's attributes set on the manager,
+    its polylines' shapes kept by each controller (the next step does not compute them)."""
+    from types import SimpleNamespace
+    from asmpc.online import Controller
+    from asmpc.onboard.sweeps import adopt
+    wall = np.array([(3.0, y) for y in np.linspace(-2.0, 2.0, 9)])
+    m = SimpleNamespace(polylines=[], circles=[])
+    a, b = Controller(small_tables), Controller(small_tables)
+    adopt(m, {"polylines": [wall], "circles": [(1.0, 1.0, 0.5)]}, prepare=[a, b])
+    assert m.circles == [(1.0, 1.0, 0.5)] and len(m.polylines) == 1
+    assert len(a._contours) == len(b._contours) == 1
+    adopt(m, {"polylines": []}, prepare=[a])                # nothing to prepare: nothing added
+    assert len(a._contours) == 1

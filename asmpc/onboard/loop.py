@@ -263,6 +263,8 @@ class FixedRateLoop:
             if "u" in self.state_names:
                 z[self.state_names.index("u")] = 1.0
             self.ctl.step(z, (10.0, 10.0, 0.0))
+            if hasattr(self.ctl, "warm_up"):        # the step's cut times measured, not guessed
+                self.ctl.warm_up()
             if self.depth is not None:
                 self.depth.step((5.0, 0.0, 0.0, 0.0), 6.0)
             if hasattr(self.ctl, "reset"):

@@ -14,13 +14,17 @@ The split of :class:`~asmpc.online.obstacle_manager.ObstacleManager`'s state:
   contour map, the shapes, the circles and chains, the candidates and their clocks;
 * the **control side** owns a manager that never sweeps: it :func:`adopt` s the newest snapshot
   of the sensor side (:class:`SensorSide`: the attributes its sweeps write, less the contour map
-  and its memory) at the start of a tick, and keeps what only it writes (the automaton's place,
+  and its memory) when it arrives, between ticks, and keeps what only it writes (the automaton's place,
   the read-contour clock, the detection latch, the chosen crossover point, the V cache). Its ``context`` and ``crossover_target`` then answer as one
   manager that did both (tests/test_sweep_process.py replays whole missions both ways).
 
-The cost on the control side is one ``recv`` (unpickling the snapshot: tens of µs) per sweep;
-the sweep's result arrives one processing time after the sweep (up to a tick later than in the
-single-process simulation, where it is used at once).
+The cost on the control side is one ``recv`` (unpickling the snapshot) and the preparation of
+its new contours on the controller: 0.2-0.9 ms per sweep in the loop (bench_hybrid), once per
+T_rd. It is not a tick's work: the control loop polls the connection between ticks and adopts a
+snapshot when it arrives (:func:`adopt`; a snapshot that arrives when the next tick is due
+sooner than that is adopted right after that tick's decision), so the decisions keep the
+budget. The sweep's result arrives one processing time after the sweep (up to a tick later than
+in the single-process simulation, where it is used at once).
 
 Failure handling (never raises in the loop): a sweep that raises in the child is reported back
 (:attr:`SweepProcess.errors`, its message) and the control side keeps the previous snapshot;
@@ -77,11 +81,19 @@ class SensorSide:
         return {k: getattr(m, k) for k in self.written}
 
 
-def adopt(manager, snap: dict) -> None:
+def adopt(manager, snap: dict, prepare=()) -> None:
     """Make the control-side ``manager`` see the sensor side's state ``snap`` (a
-    :meth:`SensorSide.sweep` snapshot; the manager's own other attributes are kept)."""
+    :meth:`SensorSide.sweep` snapshot; the manager's own other attributes are kept), and prepare
+    its contours on each controller of ``prepare`` (:meth:`Controller.prepare_contours`), so that
+    the next step does not compute their shapes. Call it when the snapshot arrives, between
+    ticks (module docstring), not at a tick."""
     for k, v in snap.items():
         setattr(manager, k, v)
+    polys = getattr(manager, "polylines", None)
+    if polys:
+        polys = list(polys)
+        for c in prepare:
+            c.prepare_contours(polys)
 
 
 def _serve(conn, config) -> None:

@@ -39,7 +39,7 @@ from asmpc.online.tables import Tables
 from asmpc.online.clock import work_ns
 from asmpc.online.cloud_order import coarse_to_fine_order
 from asmpc.online.entry import TargetEntry, path_running_cost
-from asmpc.online.obstacles import DetourCost, PathMask, cost_per_metre, running_estimate
+from asmpc.online.obstacles import DetourCost, PathMask, cost_per_metre, decaying_peak, running_estimate
 from asmpc.online.observer import DriftObserver
 from asmpc.online.escape import FIXED as FIXED_MANEUVERS, EscapeManeuvers, clear_fraction
 
@@ -212,6 +212,7 @@ class Controller:
         self._call_keep_m = self.obstacle_margin_m   # what the escape maneuvers keep (step(..., safety_distance_m=))
         self._contours = {}                           # polyline -> (chain, enclosing circle): _contour_shapes
         self._tail_ns = 50_000.0                      # running estimate of the step's tail after its cuts [ns]
+        self._tail_peak_ns = 50_000.0                 # and its recent peak (obstacles.decaying_peak)
         if self.chunk_size < 1:
             raise ValueError(f"chunk_size must be >= 1, got {chunk_size!r}")
         if not (self.obstacle_margin_m >= 0 and math.isfinite(self.obstacle_margin_m)):
@@ -343,6 +344,7 @@ class Controller:
         # and its recent peak (decaying 10 % a batch): a batch costs 0.1-0.5 ms, and the budget is
         # kept at p99.9 only if the cut plans for the slow ones, not the mean
         self._esc_peak_ns = 30_000.0
+        self._esc_setup_peak_ns = 20_000.0        # the test's set-up (obstacles in reach, corners) [ns]
         self._near = mid
         # RAS corrections through A_f ∩ A_b: the clouds at the intermediate times jΔ/N_γ, when
         # the tables hold them ([cloud] intermediate = N_γ); else the Δ cloud's path samples
@@ -400,6 +402,10 @@ class Controller:
         self._wbuf = np.empty((1, self._selector.n_corners))
         self._full_ns = 50_000.0                 # running estimates of the evaluation [ns]
         self._chunk_ns = 50_000.0
+        self._full_peak_ns = 50_000.0            # and their recent peaks (obstacles.decaying_peak)
+        self._chunk_peak_ns = 50_000.0
+        # the evaluation's minimum (set-up and its first chunk: it always runs), recent peak [ns]
+        self._eval_min_peak_ns = 100_000.0
         self._use(self._slices[mid])
         self._multi = P > 1
         self._entry_on = self._entry.enabled()
@@ -1045,13 +1051,13 @@ class Controller:
             c0 = work_ns() - (time.perf_counter_ns() - t0)
         # on this thread's CPU clock (asmpc/online/clock.py), less the measured time the step
         # takes after its last cut (the entry choice, the prediction, the Decision)
-        deadline = c0 + budget_ns - self._tail_ns
+        deadline = c0 + budget_ns * (1.0 - self.DEADLINE_GUARD) - max(self._tail_ns, self._tail_peak_ns)
         margin = self.obstacle_margin_m
         blocked, relaxed, kept, cut = None, False, margin, []
         if obs is not None:
             # the nearest obstacle is always masked; the others while what follows still fits
             # (the evaluation, a possible relaxation of the margin: ~2 passes' worth)
-            masked = self._mask(s, obs, margin, deadline - 2.5 * self._full_ns)
+            masked = self._mask(s, obs, margin, deadline - max(2.5 * self._full_ns, 1.5 * self._eval_min_peak_ns))
             if masked is not None:
                 blocked, hit, clearance, done, in_reach = masked
                 if done < in_reach:
@@ -1072,6 +1078,15 @@ class Controller:
                                                f"budget {self._call_budget_us:g} us: {cut[0]}; every masked path "
                                                "enters an obstacle; flying the clearest")
                     return self._least_bad(t0, s, full, clearance)
+        # finishing inside the horizon: paths that enter the target set part-way (before the
+        # detours, which take what time is left; the entries are never cut)
+        entries = None
+        if near_target:
+            # under a current, sample k drifts by c t_k (body frame: R(-θ) c)
+            entries = self._entry.entries(tx, ty, _wrap(phi),
+                                          (cb * cx + sb * cy, -sb * cx + cb * cy) if drifting else None)
+            if not len(entries[0]):
+                entries = None
         penalty = None
         if self.detours and online is not None and len(online) and self._detour.cost_per_m > 0:
             if drifting:         # detours are scored from the drifted end points: move the rest instead
@@ -1087,14 +1102,6 @@ class Controller:
         if attract is not None:
             fp = self._formation_cost(s, attract, (cx, cy) if drifting else None)
             penalty = fp if penalty is None else penalty + fp
-        # finishing inside the horizon: paths that enter the target set part-way
-        entries = None
-        if near_target:
-            # under a current, sample k drifts by c t_k (body frame: R(-θ) c)
-            entries = self._entry.entries(tx, ty, _wrap(phi),
-                                          (cb * cx + sb * cy, -sb * cx + cb * cy) if drifting else None)
-            if not len(entries[0]):
-                entries = None
         escaping = self._escape is not None and esc_obs is not None
         best_j, best_i, evaluated = self._evaluate(deadline, blocked, penalty, cut, self._jall if escaping else None)
         esc_pen = 0.0
@@ -1136,7 +1143,9 @@ class Controller:
         d = Decision(self._controls[best_i][:segs], self._segment_s, pred, best_j, self._order_list[best_i],
                      status, elapsed, evaluated, msg, duration_s=duration, margin_relaxed=relaxed,
                      clearance_kept_m=float(kept) if relaxed else None)
-        self._tail_ns = running_estimate(self._tail_ns, work_ns() - tail0, 0.1)
+        took = work_ns() - tail0
+        self._tail_ns = running_estimate(self._tail_ns, took, 0.1)
+        self._tail_peak_ns = decaying_peak(self._tail_peak_ns, took)
         return d
 
     def _fast(self, t0, s, budget_ns, inside_target=False, current=None, notes="", attract=None):
@@ -1199,8 +1208,9 @@ class Controller:
         if idx.size > 1:
             bi, ci = bx[idx], by[idx]
             idx = idx[np.argsort(np.sqrt(bi * bi + ci * ci) - R[idx], kind="stable")]
-        left = deadline - work_ns() - 1.5 * self._full_ns
-        fit = int(max(0.0, left) // max(det.pass_ns, 1.0))
+        # what is left once one chunk of points is kept for (the evaluation's minimum)
+        left = deadline - work_ns() - max(1.5 * self._full_ns, self._eval_min_peak_ns)
+        fit = det.fits(left)
         if fit < idx.size:
             cut.append(f"detours around {fit} of {idx.size} obstacles on the way")
             idx = idx[:fit]
@@ -1213,6 +1223,51 @@ class Controller:
     #: contours whose chain and enclosing circle are kept (a sensor's contours stay the same
     #: from one sweep to the next, and the step is called several times per sweep)
     CONTOUR_CACHE = 128
+
+    def warm_up(self, repeats: int = 3) -> int:
+        """Run a few steps on a made-up scene (obstacles and a contour in reach, a far and a near
+        target) so that the times the step plans its cuts by are measured ones, not the
+        set-up's guesses: call it once after set-up, before the control loop (the first
+        obstacle step of a cold controller ran up to 1.3 ms past its budget). The controller
+        decides as before afterwards (nothing else is kept: the contour cache is emptied).
+        Returns the number of steps that ran; never raises."""
+        done = 0
+        try:
+            g = self._value.grid
+            state = np.zeros(self._n)
+            for i, (rel, j) in enumerate(self._qmap):
+                if not rel:                       # velocity axes: the middle of the table
+                    state[j] = 0.5 * (float(g.lower[i]) + float(g.upper[i]))
+            ix, iy, _ = self._pose_axes
+            R = max(self._reach, 1e-3)
+            obstacles = [(0.5 * R * math.cos(a), 0.5 * R * math.sin(a), 0.15 * R) for a in (0.6, -0.6, 1.6, -1.6)]
+            wall = [(0.9 * R, y) for y in np.linspace(-0.6 * R, 0.6 * R, 13).tolist()]
+            rng = self.position_range_m
+            targets = [(min(2.0 * R, 0.6 * rng), 0.0, 0.0), (0.6 * R, 0.1 * R, 0.0)]
+            for _ in range(max(int(repeats), 0)):
+                for tgt in targets:
+                    self.step(state, tgt, obstacles, contours=[wall])
+                    done += 1
+        except Exception:
+            pass
+        self._contours.clear()
+        self.reset()
+        return done
+
+    def prepare_contours(self, contours) -> bool:
+        """Compute and keep the chain and the enclosing circle of each polyline of ``contours``
+        (as :meth:`step` takes them), so that the steps that pass them do not: call it when a
+        sweep's contours arrive, between ticks (a new contour costs 0.1-0.3 ms in the loop).
+        Never raises; False when ``contours`` would be refused by the step (nothing kept)."""
+        try:
+            polys, why = parse_contours(contours)
+            if why is not None:
+                return False
+            if polys is not None:
+                self._contour_shapes(polys)
+            return True
+        except Exception:      # a cache: whatever went wrong, the step computes the shapes itself
+            return False
 
     def _contour_shapes(self, polys):
         """The chain circles (k, 3) and enclosing circles (m, 3) [m] of the polylines ``polys``
@@ -1259,8 +1314,14 @@ class Controller:
         out += W * (bx * bx + by * by) + spread
         return out
 
+    #: the share of a step's budget its cuts leave unplanned: the work they plan by its recent
+    #: peak times still varies by up to ~30 % from one step to the next in the control loop
+    #: (cold caches), and the last unit of a stage (an escape batch: 0.3-0.6 ms) can run past
+    #: its estimate by that much (docs/hybrid.md, Budget)
+    DEADLINE_GUARD = 0.03
+
     #: candidates tested per batch by the escape test (best J first)
-    ESCAPE_BATCH = 64
+    ESCAPE_BATCH = 32
 
     def _escape_setup(self, s, obs, keep):
         """The obstacles of ``obs`` (k, 3, world) that a maneuver can reach, in the body frame
@@ -1315,11 +1376,13 @@ class Controller:
         clear fraction), batch by batch in increasing J until no untested point can beat the best
         total (the penalty is >= 0), or the deadline. ``obs`` (k, 3) world circles, ``cur_b`` the
         current in the body frame [m/s] or None. Returns (J, index, escape penalty) of the pick."""
-        setup = self._escape_setup(s, obs, keep)
-        if setup is None:
+        now = work_ns()
+        if now + self._esc_setup_peak_ns + max(self._esc_ns, self._esc_peak_ns) > deadline:
+            cut.append("escape test on 0 of the points")      # not even one batch fits: no set-up
             return best_j, best_i, 0.0
-        if work_ns() + max(self._esc_ns, self._esc_peak_ns) > deadline:
-            cut.append("escape test on 0 of the points")      # not even one batch fits: no sort
+        setup = self._escape_setup(s, obs, keep)
+        self._esc_setup_peak_ns = decaying_peak(self._esc_setup_peak_ns, work_ns() - now)
+        if setup is None:
             return best_j, best_i, 0.0
         obs_b, corners = setup
         J = self._jall
@@ -1345,7 +1408,7 @@ class Controller:
             tested += len(I)
             took = work_ns() - start
             self._esc_ns = running_estimate(self._esc_ns, took, 0.1)
-            self._esc_peak_ns = max(float(took), 0.9 * self._esc_peak_ns)
+            self._esc_peak_ns = decaying_peak(self._esc_peak_ns, took)
         if not tested:
             return best_j, best_i, 0.0
         return tot_best, i_best, pen_best
@@ -1357,7 +1420,7 @@ class Controller:
         if keep is not None:
             keep.fill(math.inf)
         now = work_ns()
-        if now + 1.5 * self._full_ns <= deadline:
+        if now + max(1.5 * self._full_ns, self._full_peak_ns) <= deadline:
             parts = [(self._full, 0, (0, self._N))]
         else:
             self._sync_parts()
@@ -1366,7 +1429,7 @@ class Controller:
         values = None
         for cv, chunk, (lo, hi) in parts:
             start = work_ns()
-            if evaluated and start + self._chunk_ns > deadline:
+            if evaluated and start + max(self._chunk_ns, self._chunk_peak_ns) > deadline:
                 cut.append(f"{evaluated} of {self._N} points evaluated")
                 break
             if cv is not values:
@@ -1382,10 +1445,14 @@ class Controller:
             k = int(j.argmin())
             if j[k] < best_j:
                 best_j, best_i = float(j[k]), lo + k
+            if not evaluated and cv is not self._full:
+                self._eval_min_peak_ns = decaying_peak(self._eval_min_peak_ns, work_ns() - now)
             evaluated = hi
             took = work_ns() - start
             if cv is self._full:
                 self._full_ns = running_estimate(self._full_ns, took, 0.1)
+                self._full_peak_ns = decaying_peak(self._full_peak_ns, took)
             else:
                 self._chunk_ns = running_estimate(self._chunk_ns, took, 0.1)
+                self._chunk_peak_ns = decaying_peak(self._chunk_peak_ns, took)
         return best_j, best_i, evaluated

@@ -49,6 +49,19 @@ def running_estimate(est: float, measured: float, weight: float = 0.2) -> float:
     return (1.0 - weight) * est + weight * min(measured, 2.0 * est)
 
 
+#: how fast a recent peak time is forgotten: × this per measurement (30 measurements: × 0.4)
+PEAK_DECAY = 0.97
+
+
+def decaying_peak(peak: float, measured: float, decay: float = PEAK_DECAY) -> float:
+    """Update the recent peak of a time [ns]: the larger of ``measured`` and ``decay`` × the old
+    peak. The step plans the work it may still cut by these peaks, not by the running means:
+    in the control loop the same numpy work takes up to 3× its warm time (caches emptied by
+    the sweep's adoption, the automata, the masks; measured on the reference machine), and a
+    plan made from a mean runs past the deadline by the difference (docs/hybrid.md, Budget)."""
+    return max(float(measured), decay * peak)
+
+
 class PathMask:
     """Blocked / hit paths for on-line obstacles. ``px1, py1`` (S-1, N): path samples after the
     start, sample-major, body frame; ``q1`` = px1² + py1²; ``buf`` two arrays of that shape."""
@@ -59,6 +72,7 @@ class PathMask:
         self.reach = float(np.sqrt(q1.max())) if q1.size else 0.0
         self._d2, self._tmp = buf
         self.pass_ns = 20_000.0          # running estimate of one obstacle pass [ns]
+        self.pass_peak_ns = 20_000.0     # its recent peak (decaying_peak) [ns]
 
     def in_reach(self, s, obs: np.ndarray, margin: float):
         """Obstacles of ``obs`` (k, 3) that some path can reach, nearest surface first, as lists
@@ -100,14 +114,13 @@ class PathMask:
         found = []
         d2, tmp = self._d2, self._tmp
         start = work_ns()
-        # how many passes fit, from the running estimate (the nearest one always runs): one
-        # clock read before and one after, not two per obstacle
-        left = (deadline_ns - start) / max(self.pass_ns, 1.0)
-        fit = len(near) if left >= len(near) else max(ALWAYS_MASKED, int(left))
-        for n, (bx, by, r, dist) in enumerate(near[:fit]):
-            # the estimate is an average: past the always-masked ones, look at the clock
-            # every 4 passes so that slower passes cannot run far past the deadline
-            if n >= ALWAYS_MASKED and n % 4 == 0 and work_ns() > deadline_ns:
+        # how many passes surely fit, from the recent peak (the always-masked ones run whatever
+        # the time): past those the clock is read before each pass (~1 µs a read, ~30 µs a pass)
+        peak = max(self.pass_peak_ns, 1.0)
+        left = (deadline_ns - start) / peak
+        sure = len(near) if left >= len(near) else max(ALWAYS_MASKED, int(left) if left > 0 else 0)
+        for n, (bx, by, r, dist) in enumerate(near):
+            if n >= sure and work_ns() + peak > deadline_ns:
                 break
             np.multiply(self.px1, -2.0 * bx, out=d2)
             np.add(d2, self.q1, out=d2)
@@ -125,7 +138,9 @@ class PathMask:
                 blocked |= inside
                 hit |= inside
             found.append((low, bx, by, r, dist))
-        self.pass_ns = running_estimate(self.pass_ns, (work_ns() - start) / len(found))
+        per = (work_ns() - start) / len(found)
+        self.pass_ns = running_estimate(self.pass_ns, per)
+        self.pass_peak_ns = decaying_peak(self.pass_peak_ns, per)
 
         self._found = found
 
@@ -168,7 +183,24 @@ class DetourCost:
         self.hx, self.hy = np.cos(eth), np.sin(eth)
         self.reach, self.cost_per_m = float(reach), float(cost_per_m)
         self.penalty = np.zeros(len(ex))
-        self.pass_ns = 30_000.0
+        # a batch of k disks costs (BATCH_OVERHEAD + k) units: the mean and the recent peak of a
+        # unit [ns] (warm, 745 points: 91 / 113 / 143 µs for k = 1 / 2 / 3, i.e. ~65 µs of
+        # numpy calls paid once and ~28 µs a disk; in the control loop up to 3× that)
+        self.unit_ns = 30_000.0
+        self.unit_peak_ns = 30_000.0
+
+    #: a batch's fixed cost, in units of one disk's (add_many's numpy calls are paid once per batch)
+    BATCH_OVERHEAD = 2.0
+
+    def fits(self, left_ns: float) -> int:
+        """How many disks one batch surely does in ``left_ns`` [ns] (by the unit's recent peak)."""
+        n = left_ns / max(self.unit_peak_ns, 1.0) - self.BATCH_OVERHEAD
+        return int(min(n, 1e9)) if n > 0 else 0          # an infinite deadline: any batch
+
+    def _timed(self, now: int, k: int) -> None:
+        unit = (work_ns() - now) / (self.BATCH_OVERHEAD + k)
+        self.unit_ns = running_estimate(self.unit_ns, unit)
+        self.unit_peak_ns = decaying_peak(self.unit_peak_ns, unit)
 
     def add(self, bx, by, R, tx, ty) -> None:
         """Add the detour and barrier of one disk (bx, by, R) to :attr:`penalty`."""
@@ -203,7 +235,7 @@ class DetourCost:
         qx, qy = ax + sp * dx, ay + sp * dy
         blocked = qx * qx + qy * qy < R2
         if not blocked.any():
-            self.pass_ns = running_estimate(self.pass_ns, (work_ns() - now) / len(R))
+            self._timed(now, len(R))
             return
         # the exact detour on the blocked (obstacle, point) pairs only, summed per point
         row, col = np.nonzero(blocked)
@@ -222,7 +254,7 @@ class DetourCost:
         length = ta + tb + Rv * np.maximum(arc, 0.0)
         extra = np.maximum(length - np.sqrt(L2[row, col]), 0.0)
         self.penalty += self.cost_per_m * np.bincount(col, weights=extra, minlength=len(self.penalty))
-        self.pass_ns = running_estimate(self.pass_ns, (work_ns() - now) / len(R))
+        self._timed(now, len(R))
 
 
 def cost_per_metre(grid, V: np.ndarray, v_max: float, tol_p: float) -> float:

@@ -262,7 +262,7 @@ class Agent:
                                     area=getattr(sc, "area", None),
                                     place_tables=getattr(getattr(self.controller, "tables", None), "place_tables",
                                                          None) if self.controllers else None,
-                                    controllers=self.controllers)
+                                    controllers=self.controllers, default_controller=self.default_controller)
         elif self.sensor_cfg is not None:
             from asmpc.sim.hybrid import HYBRID_KEYS
             from asmpc.sim.range_sensor import ContourMap, RangeSensor, RangeSensorConfig

@@ -59,7 +59,7 @@ class HybridRun:
     obstacle margin [m], ``time_limit_s`` the mission's."""
 
     def __init__(self, sensor_cfg: dict, *, delta_s: float, margin_m: float, time_limit_s: float,
-                 cost_per_m: float = 1.0, area=None, place_tables=None, controllers=None):
+                 cost_per_m: float = 1.0, area=None, place_tables=None, controllers=None, default_controller=None):
         cfg = {k: v for k, v in sensor_cfg.items() if k not in HYBRID_KEYS}
         self.sensor = RangeSensor(RangeSensorConfig(**cfg))
         ds = sensor_cfg.get("safety_distance_m")
@@ -75,6 +75,10 @@ class HybridRun:
         #: supervisor place -> table set, and the controller of each set (built by the caller)
         self.place_tables = dict(place_tables or {})
         self.controllers = dict(controllers or {})
+        # the controllers that step with the sensed contours: each sweep's new contours are
+        # prepared on them when the sweep arrives, not in the next decision (Controller.prepare_contours)
+        self._preparers = [c for c in [default_controller, *self.controllers.values()]
+                           if c is not None and hasattr(c, "prepare_contours")]
         missing = sorted(set(self.place_tables.values()) - set(self.controllers))
         if missing:
             raise ValueError(f"place(s) {sorted(p for p, n in self.place_tables.items() if n in missing)} bind table "
@@ -104,6 +108,8 @@ class HybridRun:
             from asmpc.onboard.sweeps import SweepProcess
             self._proc = SweepProcess(self.manager.config)
         self.adopt_us: list = []           # per sweep (process mode): receiving and adopting its snapshot [µs]
+        self.prepare_us: list = []         # per sweep: preparing its contours on the controllers [µs]
+        self.arrival_us: list = []         # per sweep (process mode): adoption + preparation, between ticks [µs]
         self._adopt = None                 # (t_s, µs) of the last adoption
         self.pre_step_us: list = []        # per decision: control-side time before the step [µs]
         self.sweep_errors: list = []       # (t_s, message) of sweeps that failed in the child
@@ -140,10 +146,9 @@ class HybridRun:
         self.hybrid_us.append((time.perf_counter() - w0) * 1e6)
         ls = self._last_sweep
         self.coincident_sweep_us.append(ls[1] if ls is not None and abs(ls[0] - t) < 1e-9 else 0.0)
-        # what the control side spent before the step: the automata, and in process mode the
-        # adoption of a sweep that arrived at this instant (inline, the sweep is the sensor's)
-        ad = self._adopt
-        self.pre_step_us.append(self.hybrid_us[-1] + (ad[1] if ad is not None and abs(ad[0] - t) < 1e-9 else 0.0))
+        # what the control side spent before the step: the automata and the crossover choice (a
+        # sweep's result is adopted and prepared when it arrives, between ticks: arrival_us)
+        self.pre_step_us.append(self.hybrid_us[-1])
         return out, list(self.manager.circles), list(self.manager.polylines)
 
     def sense(self, t: float, pose, obstacles_true) -> bool:
@@ -158,12 +163,26 @@ class HybridRun:
         if self._proc is None:
             w0 = time.perf_counter()
             self.manager.sweep(returns, pose, t)
-            self.sweep_us.append((time.perf_counter() - w0) * 1e6)
+            us = self._prepare()
+            self.sweep_us.append((time.perf_counter() - w0) * 1e6)   # one thread: the preparation is the sweep's
         else:
             self._sweep_in_child(returns, pose, t)
+            us = self._prepare()
+            self.arrival_us.append(self.adopt_us[-1] + us)
         self._last_sweep = (float(t), self.sweep_us[-1])
         self._tick(t)
         return True
+
+    def _prepare(self) -> float:
+        """The sweep's contours prepared on every controller that steps with them; its time [µs]."""
+        w0 = time.perf_counter()
+        if self.manager.polylines:
+            polys = list(self.manager.polylines)
+            for c in self._preparers:
+                c.prepare_contours(polys)
+        us = (time.perf_counter() - w0) * 1e6
+        self.prepare_us.append(us)
+        return us
 
     def _sweep_in_child(self, returns, pose, t) -> None:
         """Process mode: the child sweeps, this manager adopts the snapshot (timed); a sweep the
@@ -175,7 +194,7 @@ class HybridRun:
         w0 = time.perf_counter()
         snap = proc.latest() if ok else None
         if snap is not None:
-            adopt(self.manager, snap)
+            adopt(self.manager, snap)          # its contours are prepared by sense(), timed apart
         us = (time.perf_counter() - w0) * 1e6
         self.adopt_us.append(us)
         self._adopt = (float(t), us)
@@ -299,6 +318,7 @@ class HybridRun:
                 "sweep_processing": self.sweeps_mode,          # [sensor] sweeps: "inline" or "process"
                 "sweep_errors": [{"t_s": t, "error": str(e)[:300]} for t, e in self.sweep_errors],
                 "adopt_us": _pcts(np.asarray(self.adopt_us, float)),
+                "arrival_us": _pcts(np.asarray(self.arrival_us, float)),
                 "pre_step_us": _pcts(np.asarray(self.pre_step_us, float)),
                 "sensed_circles": [list(map(float, c)) for c in self.manager.circles],
                 "sensed_chains": len(self.manager.polylines),
@@ -310,7 +330,7 @@ class HybridRun:
                 "hybrid_us": _pcts(us), "sweep_us": _pcts(np.asarray(self.sweep_us, float)),
                 # raw per-decision / per-sweep times for the bench (left out of --json)
                 "_decision_hybrid_us": list(self.hybrid_us), "_decision_sweep_us": list(self.coincident_sweep_us), "_pre_step_us": list(self.pre_step_us),
-                "_adopt_us": list(self.adopt_us),
+                "_adopt_us": list(self.adopt_us), "_arrival_us": list(self.arrival_us),
                 "_sweep_us": list(self.sweep_us)}
 
 
