@@ -100,3 +100,37 @@ def test_a_spent_budget_still_masks_the_nearest_obstacles(small_tables):
     m = re.search(r"(\d+) of (\d+) obstacles in reach masked", d.message)
     assert m is not None, d.message
     assert int(m.group(1)) >= ALWAYS_MASKED and int(m.group(2)) > ALWAYS_MASKED
+
+
+SCENE = [(1.0, 0.15, 0.2), (1.6, -0.3, 0.2), (2.5, 0.4, 0.3)]
+
+
+@pytest.mark.parametrize("which", ["escape_setup", "escape_batch", "detour_unit"])
+def test_one_slow_spike_does_not_switch_a_stage_off(small_tables, which):
+    """A peak is only measured when its work runs: one spike (a page fault, a preemption) set
+    it so high that the work was skipped at every later step (found by review). Skipped, the
+    peak is halved, so the work runs again within a few steps."""
+    c = Controller(small_tables, budget_us=1e5)          # 100 ms: everything fits normally
+    c.warm_up()
+    spike = 1e9                                          # 1 s: nothing fits
+    if which == "escape_setup":
+        c._esc_setup_peak_ns = spike
+    elif which == "escape_batch":
+        c._esc_peak_ns = spike
+    else:
+        c._detour.unit_peak_ns = spike
+    word = "escape test on 0" if which != "detour_unit" else "detours around 0"
+    msgs = [c.step((0.0, 0.0, 0.0), (6.0, 0.0, 0.0), SCENE).message for _ in range(12)]
+    assert word in msgs[0]
+    assert not any(word in m for m in msgs[8:]), msgs
+
+
+def test_no_escape_cut_is_reported_when_no_maneuver_reaches_an_obstacle(small_tables):
+    """An obstacle the step keeps but no maneuver reaches: the escape test has nothing to do,
+    so a tight budget must not report it cut (found by review: budget_exceeded at every step)."""
+    c = Controller(small_tables, budget_us=1e7)
+    far = c._escape.reach + c._call_keep_m + c._esc_slack_max + 0.5
+    obs = [(far, 0.0, 0.1)]
+    c._esc_setup_peak_ns = c._esc_peak_ns = 1e12         # would never fit
+    d = c.step((0.0, 0.0, 0.0), (6.0, 0.0, 0.0), obs)
+    assert "escape test" not in d.message

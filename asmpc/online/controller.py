@@ -39,7 +39,7 @@ from asmpc.online.tables import Tables
 from asmpc.online.clock import work_ns
 from asmpc.online.cloud_order import coarse_to_fine_order
 from asmpc.online.entry import TargetEntry, path_running_cost
-from asmpc.online.obstacles import DetourCost, PathMask, cost_per_metre, decaying_peak, running_estimate
+from asmpc.online.obstacles import PEAK_DECAY, SKIPPED_DECAY, DetourCost, PathMask, cost_per_metre, decaying_peak, running_estimate
 from asmpc.online.observer import DriftObserver
 from asmpc.online.escape import FIXED as FIXED_MANEUVERS, EscapeManeuvers, clear_fraction
 
@@ -1215,6 +1215,7 @@ class Controller:
             cut.append(f"detours around {fit} of {idx.size} obstacles on the way")
             idx = idx[:fit]
             if fit == 0:
+                det.unit_peak_ns *= SKIPPED_DECAY         # skipped, not measured: forgotten
                 return None
         det.penalty.fill(0.0)
         det.add_many(np.column_stack([bx[idx], by[idx]]), R[idx], tx, ty)
@@ -1232,6 +1233,7 @@ class Controller:
         decides as before afterwards (nothing else is kept: the contour cache is emptied).
         Returns the number of steps that ran; never raises."""
         done = 0
+        kept = (self.gamma_in_use_m, self._gpen, self._gpen_gamma)     # RAS: γ of the last real step
         try:
             g = self._value.grid
             state = np.zeros(self._n)
@@ -1252,6 +1254,7 @@ class Controller:
             pass
         self._contours.clear()
         self.reset()
+        self.gamma_in_use_m, self._gpen, self._gpen_gamma = kept
         return done
 
     def prepare_contours(self, contours) -> bool:
@@ -1323,20 +1326,27 @@ class Controller:
     #: candidates tested per batch by the escape test (best J first)
     ESCAPE_BATCH = 32
 
-    def _escape_setup(self, s, obs, keep):
-        """The obstacles of ``obs`` (k, 3, world) that a maneuver can reach, in the body frame
-        with their keep radius (k', 3): radius + ``keep`` [m] (the step's safety distance d_s),
-        and the corner slices (weight, slice) the maneuvers are blended from; None when no
-        obstacle is in reach of a maneuver."""
-        em = self._escape
-        cb, sb = math.cos(s[2]), math.sin(s[2])
+    def _escape_reach(self, s, obs, keep):
+        """The obstacles of ``obs`` (k, 3, world) that a maneuver can reach, as (dx, dy, dist,
+        r) arrays relative to the pose ``s`` [m]; None when there is none (a few numpy calls)."""
         dx, dy = obs[:, 0] - s[0], obs[:, 1] - s[1]
         dist = np.sqrt(dx * dx + dy * dy)
         r = obs[:, 2]
-        sel = np.flatnonzero(dist - r <= keep + self._esc_slack_max + em.reach)
+        sel = np.flatnonzero(dist - r <= keep + self._esc_slack_max + self._escape.reach)
         if sel.size == 0:
             return None
-        dx, dy, dist, r = dx[sel], dy[sel], dist[sel], r[sel]
+        return dx[sel], dy[sel], dist[sel], r[sel]
+
+    def _escape_setup(self, s, obs, keep, near=None):
+        """The obstacles of ``obs`` (k, 3, world) that a maneuver can reach, in the body frame
+        with their keep radius (k', 3): radius + ``keep`` [m] (the step's safety distance d_s),
+        and the corner slices (weight, slice) the maneuvers are blended from; None when no
+        obstacle is in reach of a maneuver. ``near``: :meth:`_escape_reach`'s result, if known."""
+        near = self._escape_reach(s, obs, keep) if near is None else near
+        if near is None:
+            return None
+        cb, sb = math.cos(s[2]), math.sin(s[2])
+        dx, dy, dist, r = near
         # the maneuvers keep d_s (a vehicle already inside it: no closer than now), plus the
         # growing slack (clear_fraction's ``grow``)
         keep_r = r + np.minimum(keep, np.maximum(dist - r, 0.0))
@@ -1376,14 +1386,19 @@ class Controller:
         clear fraction), batch by batch in increasing J until no untested point can beat the best
         total (the penalty is >= 0), or the deadline. ``obs`` (k, 3) world circles, ``cur_b`` the
         current in the body frame [m/s] or None. Returns (J, index, escape penalty) of the pick."""
+        near = self._escape_reach(s, obs, keep)
+        if near is None:                                   # no maneuver reaches an obstacle
+            return best_j, best_i, 0.0
         now = work_ns()
         if now + self._esc_setup_peak_ns + max(self._esc_ns, self._esc_peak_ns) > deadline:
             cut.append("escape test on 0 of the points")      # not even one batch fits: no set-up
+            # a peak is only measured when its work runs: forget it while it is skipped, so
+            # that one slow spike (a page fault, a preemption) cannot switch the test off
+            self._esc_setup_peak_ns *= SKIPPED_DECAY
+            self._esc_peak_ns *= SKIPPED_DECAY
             return best_j, best_i, 0.0
-        setup = self._escape_setup(s, obs, keep)
+        setup = self._escape_setup(s, obs, keep, near)
         self._esc_setup_peak_ns = decaying_peak(self._esc_setup_peak_ns, work_ns() - now)
-        if setup is None:
-            return best_j, best_i, 0.0
         obs_b, corners = setup
         J = self._jall
         order = np.argsort(J, kind="stable")
@@ -1398,6 +1413,8 @@ class Controller:
             start = work_ns()
             if start + max(self._esc_ns, self._esc_peak_ns) > deadline:
                 cut.append(f"escape test on {tested} of the points")
+                if not tested:
+                    self._esc_peak_ns *= SKIPPED_DECAY     # skipped: forgotten (as above)
                 break
             X, Y = self._escape_samples(corners, I, tx, ty)
             frac = clear_fraction(X, Y, obs_b, cur_b, self._esc_t, self._esc_grow)
@@ -1422,7 +1439,11 @@ class Controller:
         now = work_ns()
         if now + max(1.5 * self._full_ns, self._full_peak_ns) <= deadline:
             parts = [(self._full, 0, (0, self._N))]
+            # the chunked minimum is not measured on this path: its peak is forgotten slowly
+            self._eval_min_peak_ns *= PEAK_DECAY
         else:
+            if now + 1.5 * self._full_ns <= deadline:      # skipped by its peak alone: forget it
+                self._full_peak_ns *= SKIPPED_DECAY
             self._sync_parts()
             parts = [(self._parts, k, b) for k, b in enumerate(self._parts.bounds)]
         best_j, best_i, evaluated = math.inf, -1, 0

@@ -53,6 +53,12 @@ def running_estimate(est: float, measured: float, weight: float = 0.2) -> float:
 PEAK_DECAY = 0.97
 
 
+#: × this per step in which the work a peak times was skipped because of that peak: a peak is
+#: only measured when its work runs, so one slow spike (a page fault, a preemption) would
+#: otherwise switch that work off for good; halved per skip, a 1 ms spike is forgotten in ~5 steps
+SKIPPED_DECAY = 0.5
+
+
 def decaying_peak(peak: float, measured: float, decay: float = PEAK_DECAY) -> float:
     """Update the recent peak of a time [ns]: the larger of ``measured`` and ``decay`` × the old
     peak. The step plans the work it may still cut by these peaks, not by the running means:
