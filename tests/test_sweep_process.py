@@ -188,3 +188,41 @@ def test_adopt_prepares_the_snapshot_contours_on_the_controllers(small_tables):
     assert len(a._contours) == len(b._contours) == 1
     adopt(m, {"polylines": []}, prepare=[a])                # nothing to prepare: nothing added
     assert len(a._contours) == 1
+
+
+def test_prime_values_caches_what_the_crossover_choice_would_compute():
+    """ObstacleManager.prime_values (V at a sweep's new candidates, when it arrives): the cache
+    then holds exactly the values crossover_target's own batch call would have stored, only for
+    candidates not banned nor cached, and a failing cost function leaves the cache alone."""
+    from types import SimpleNamespace
+    from asmpc.online.obstacle_manager import ManagerConfig, ObstacleManager
+    m = ObstacleManager(ManagerConfig(T_rd_s=5.0, delta_s=1.0, safety_distance_m=0.3))
+    m.candidates = [SimpleNamespace(point=(3.0, 1.0)), SimpleNamespace(point=(3.0, -1.0)),
+                    SimpleNamespace(point=(9.0, 9.0))]
+    m.given_up = [(0.0, 9.0, 9.0, "left")]                 # the third is banned
+    calls = []
+
+    def costs(points):
+        calls.append(list(points))
+        return [10.0 + p[0] + 2 * p[1] for p in points]
+    assert m.prime_values(10.0, 0.0, costs) == 2
+    assert m._v_cache == {(3.0, 1.0, 10.0, 0.0): 15.0, (3.0, -1.0, 10.0, 0.0): 11.0}
+    assert m.prime_values(10.0, 0.0, costs) == 0 and len(calls) == 1      # cached: no second call
+
+    def broken(points):
+        raise RuntimeError("no V")
+    assert m.prime_values(0.0, 10.0, broken) == 0 and len(m._v_cache) == 2
+
+
+def test_values_are_primed_on_arrival_only_for_pose_only_tables(small_tables):
+    from asmpc.online import Controller
+    from asmpc.sim.hybrid import HybridRun
+    ctl = Controller(small_tables)
+    assert ctl.pose_only_value is True
+    run = HybridRun({"aperture_deg": 45.0, "sweep_period_s": 5.0, "max_range_m": 8.0}, delta_s=1.0,
+                    margin_m=0.5, time_limit_s=60.0, default_controller=ctl)
+    assert run._prime_values is True
+    not_pose = HybridRun({"aperture_deg": 45.0, "sweep_period_s": 5.0, "max_range_m": 8.0}, delta_s=1.0,
+                         margin_m=0.5, time_limit_s=60.0,
+                         default_controller=type("C", (), {"pose_only_value": False})())
+    assert not_pose._prime_values is False

@@ -435,6 +435,13 @@ class Controller:
         self._reach = sl.reach
 
     @property
+    def pose_only_value(self) -> bool:
+        """Whether V is over the pose alone (no velocity axes): V from a point then does not
+        depend on the rest of the vehicle's state, so it can be computed before the state is
+        sampled (the crossover candidates' V when a sweep arrives: asmpc/sim/hybrid.py)."""
+        return bool(self._pose_grid)
+
+    @property
     def cost_per_m(self) -> float:
         """V's cost per metre used for detours around on-line obstacles [cost units / m]."""
         return self._detour.cost_per_m

@@ -570,18 +570,7 @@ class ObstacleManager:
                                   self.chosen.kind))
             self.chosen = self._chosen_at = None
         if costs is not None:              # the candidates whose V is not cached, in one call
-            new = [cand.point for cand in self.candidates if not self._banned(cand.point)
-                   and (cand.point[0], cand.point[1], tx, ty) not in self._v_cache]
-            if new:
-                try:
-                    vals = [float(v) for v in costs(new)]
-                except Exception:          # fall back to cost() one by one below
-                    vals = []
-                if len(vals) == len(new):
-                    if len(self._v_cache) + len(new) > 256:
-                        self._v_cache.clear()
-                    for q, v in zip(new, vals):
-                        self._v_cache[(q[0], q[1], tx, ty)] = v
+            self.prime_values(tx, ty, costs)
         for cand in self.candidates:
             if self._banned(cand.point):
                 continue
@@ -619,6 +608,28 @@ class ObstacleManager:
             self._chosen_at = None                # reached: never given up
             return None
         return p
+
+    def prime_values(self, tx: float, ty: float, costs: Callable[[list], Any]) -> int:
+        """V to the target (tx, ty) [m] of the candidates not banned and not yet cached, in one
+        ``costs(points)`` call (as :meth:`crossover_target` takes it); the number computed. A
+        caller whose V does not depend on the vehicle's state beyond the point (pose-only tables)
+        can call it when a sweep arrives, between ticks, so the next crossover choice finds them.
+        Never raises (a failing ``costs`` leaves them to ``cost`` one by one)."""
+        new = [cand.point for cand in self.candidates if not self._banned(cand.point)
+               and (cand.point[0], cand.point[1], tx, ty) not in self._v_cache]
+        if not new:
+            return 0
+        try:
+            vals = [float(v) for v in costs(new)]
+        except Exception:                  # crossover_target falls back to cost() one by one
+            return 0
+        if len(vals) != len(new):
+            return 0
+        if len(self._v_cache) + len(new) > 256:
+            self._v_cache.clear()
+        for q, v in zip(new, vals):
+            self._v_cache[(q[0], q[1], tx, ty)] = v
+        return len(new)
 
     def _banned(self, p) -> bool:
         """Whether ``p`` lies within the link distance of a crossover point given up."""

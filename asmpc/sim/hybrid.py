@@ -79,6 +79,12 @@ class HybridRun:
         # prepared on them when the sweep arrives, not in the next decision (Controller.prepare_contours)
         self._preparers = [c for c in [default_controller, *self.controllers.values()]
                            if c is not None and hasattr(c, "prepare_contours")]
+        # V at a sweep's new crossover candidates is computed when the sweep arrives (from the
+        # last decision's target) where that is exact: one controller whose V is over the pose
+        # only (then the rest of the sampled state does not enter it), no place binding tables
+        self._prime_values = (not self.place_tables and default_controller is not None
+                              and bool(getattr(default_controller, "pose_only_value", False)))
+        self._primer = None                # (tx, ty, costs) of the last decision
         missing = sorted(set(self.place_tables.values()) - set(self.controllers))
         if missing:
             raise ValueError(f"place(s) {sorted(p for p, n in self.place_tables.items() if n in missing)} bind table "
@@ -123,6 +129,13 @@ class HybridRun:
         from that pose to the mission target (NaN where unknown); ``values_at`` (optional) the
         same for an array of (x, y, ψ) rows at once."""
         self._goal = (float(target[0]), float(target[1]))
+        if self._prime_values and values_at is not None:
+            gx, gy = self._goal
+
+            def primer_costs(points):
+                q = np.array([(p[0], p[1], math.atan2(gy - p[1], gx - p[0])) for p in points], float)
+                return values_at(q)
+            self._primer = (gx, gy, primer_costs)
         self.sense(t, pose, obstacles_true)
         self._pos = (float(pose[0]), float(pose[1]))
         w0 = time.perf_counter()
@@ -174,12 +187,15 @@ class HybridRun:
         return True
 
     def _prepare(self) -> float:
-        """The sweep's contours prepared on every controller that steps with them; its time [µs]."""
+        """The sweep's contours prepared on every controller that steps with them, and V at its
+        new crossover candidates where that is exact (``_prime_values``); its time [µs]."""
         w0 = time.perf_counter()
         if self.manager.polylines:
             polys = list(self.manager.polylines)
             for c in self._preparers:
                 c.prepare_contours(polys)
+        if self._primer is not None and self.manager.candidates:
+            self.manager.prime_values(*self._primer)
         us = (time.perf_counter() - w0) * 1e6
         self.prepare_us.append(us)
         return us
