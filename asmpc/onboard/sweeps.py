@@ -89,10 +89,16 @@ def adopt(manager, snap: dict, prepare=()) -> None:
     ticks (module docstring), not at a tick."""
     for k, v in snap.items():
         setattr(manager, k, v)
+    prepare_contours(manager, prepare)
+
+
+def prepare_contours(manager, controllers) -> None:
+    """The ``manager``'s contour polylines prepared on each of ``controllers``
+    (:meth:`Controller.prepare_contours`): what a sweep's arrival does, between ticks."""
     polys = getattr(manager, "polylines", None)
     if polys:
         polys = list(polys)
-        for c in prepare:
+        for c in controllers:
             c.prepare_contours(polys)
 
 

@@ -77,8 +77,7 @@ class PathMask:
         self.n = px1.shape[1]
         self.reach = float(np.sqrt(q1.max())) if q1.size else 0.0
         self._d2, self._tmp = buf
-        self.pass_ns = 20_000.0          # running estimate of one obstacle pass [ns]
-        self.pass_peak_ns = 20_000.0     # its recent peak (decaying_peak) [ns]
+        self.pass_peak_ns = 20_000.0     # recent peak of one obstacle pass (decaying_peak) [ns]
 
     def in_reach(self, s, obs: np.ndarray, margin: float):
         """Obstacles of ``obs`` (k, 3) that some path can reach, nearest surface first, as lists
@@ -144,9 +143,7 @@ class PathMask:
                 blocked |= inside
                 hit |= inside
             found.append((low, bx, by, r, dist))
-        per = (work_ns() - start) / len(found)
-        self.pass_ns = running_estimate(self.pass_ns, per)
-        self.pass_peak_ns = decaying_peak(self.pass_peak_ns, per)
+        self.pass_peak_ns = decaying_peak(self.pass_peak_ns, (work_ns() - start) / len(found))
 
         self._found = found
 
@@ -189,10 +186,9 @@ class DetourCost:
         self.hx, self.hy = np.cos(eth), np.sin(eth)
         self.reach, self.cost_per_m = float(reach), float(cost_per_m)
         self.penalty = np.zeros(len(ex))
-        # a batch of k disks costs (BATCH_OVERHEAD + k) units: the mean and the recent peak of a
-        # unit [ns] (warm, 745 points: 91 / 113 / 143 µs for k = 1 / 2 / 3, i.e. ~65 µs of
-        # numpy calls paid once and ~28 µs a disk; in the control loop up to 3× that)
-        self.unit_ns = 30_000.0
+        # a batch of k disks costs (BATCH_OVERHEAD + k) units: the recent peak of a unit [ns]
+        # (warm, 745 points: 91 / 113 / 143 µs for k = 1 / 2 / 3, i.e. ~65 µs of numpy calls
+        # paid once and ~28 µs a disk; in the control loop up to 3× that)
         self.unit_peak_ns = 30_000.0
 
     #: a batch's fixed cost, in units of one disk's (add_many's numpy calls are paid once per batch)
@@ -204,9 +200,7 @@ class DetourCost:
         return int(min(n, 1e9)) if n > 0 else 0          # an infinite deadline: any batch
 
     def _timed(self, now: int, k: int) -> None:
-        unit = (work_ns() - now) / (self.BATCH_OVERHEAD + k)
-        self.unit_ns = running_estimate(self.unit_ns, unit)
-        self.unit_peak_ns = decaying_peak(self.unit_peak_ns, unit)
+        self.unit_peak_ns = decaying_peak(self.unit_peak_ns, (work_ns() - now) / (self.BATCH_OVERHEAD + k))
 
     def add(self, bx, by, R, tx, ty) -> None:
         """Add the detour and barrier of one disk (bx, by, R) to :attr:`penalty`."""

@@ -43,6 +43,7 @@ from asmpc.online.automata import supervisor as sup
 from asmpc.online.automata.context import MissionContext
 from asmpc.online.automata.system import HybridSystem
 from asmpc.online.obstacle_manager import ManagerConfig, ObstacleManager
+from asmpc.onboard.sweeps import prepare_contours
 from asmpc.sim.range_sensor import RangeSensor, RangeSensorConfig
 
 #: statuses in which no cloud path kept out of the obstacles
@@ -114,9 +115,7 @@ class HybridRun:
             from asmpc.onboard.sweeps import SweepProcess
             self._proc = SweepProcess(self.manager.config)
         self.adopt_us: list = []           # per sweep (process mode): receiving and adopting its snapshot [µs]
-        self.prepare_us: list = []         # per sweep: preparing its contours on the controllers [µs]
         self.arrival_us: list = []         # per sweep (process mode): adoption + preparation, between ticks [µs]
-        self._adopt = None                 # (t_s, µs) of the last adoption
         self.pre_step_us: list = []        # per decision: control-side time before the step [µs]
         self.sweep_errors: list = []       # (t_s, message) of sweeps that failed in the child
         self.system.start(self.ctx, 0.0)
@@ -129,29 +128,19 @@ class HybridRun:
         from that pose to the mission target (NaN where unknown); ``values_at`` (optional) the
         same for an array of (x, y, ψ) rows at once."""
         self._goal = (float(target[0]), float(target[1]))
-        if self._prime_values and values_at is not None:
-            gx, gy = self._goal
-
-            def primer_costs(points):
-                q = np.array([(p[0], p[1], math.atan2(gy - p[1], gx - p[0])) for p in points], float)
-                return values_at(q)
-            self._primer = (gx, gy, primer_costs)
+        tx, ty = self._goal
+        costs = None if values_at is None else _costs_to(tx, ty, values_at)
+        if self._prime_values and costs is not None:
+            self._primer = (tx, ty, costs)
         self.sense(t, pose, obstacles_true)
         self._pos = (float(pose[0]), float(pose[1]))
         w0 = time.perf_counter()
         self._tick(t)
         out = tuple(target)
         if self.system.mode == sup.COLLISION_AVOIDANCE:
-            tx, ty = float(target[0]), float(target[1])
-
             def cost(p):
                 return value_at(p[0], p[1], math.atan2(ty - p[1], tx - p[0]))
 
-            costs = None
-            if values_at is not None:
-                def costs(points):
-                    q = np.array([(p[0], p[1], math.atan2(ty - p[1], tx - p[0])) for p in points], float)
-                    return values_at(q)
             c = self.manager.crossover_target(pose, target, cost, self.cost_per_m, t, costs=costs)
             if c is not None:
                 out = (float(c[0]), float(c[1]), math.atan2(ty - c[1], tx - c[0]))
@@ -190,15 +179,10 @@ class HybridRun:
         """The sweep's contours prepared on every controller that steps with them, and V at its
         new crossover candidates where that is exact (``_prime_values``); its time [µs]."""
         w0 = time.perf_counter()
-        if self.manager.polylines:
-            polys = list(self.manager.polylines)
-            for c in self._preparers:
-                c.prepare_contours(polys)
+        prepare_contours(self.manager, self._preparers)
         if self._primer is not None and self.manager.candidates:
             self.manager.prime_values(*self._primer)
-        us = (time.perf_counter() - w0) * 1e6
-        self.prepare_us.append(us)
-        return us
+        return (time.perf_counter() - w0) * 1e6
 
     def _sweep_in_child(self, returns, pose, t) -> None:
         """Process mode: the child sweeps, this manager adopts the snapshot (timed); a sweep the
@@ -213,7 +197,6 @@ class HybridRun:
             adopt(self.manager, snap)          # its contours are prepared by sense(), timed apart
         us = (time.perf_counter() - w0) * 1e6
         self.adopt_us.append(us)
-        self._adopt = (float(t), us)
         self.sweep_us.append(proc.sweep_us[-1] if proc.sweep_us else math.nan)
         self.sweep_errors.extend(proc.errors[n_err:])
         if not ok:
@@ -348,6 +331,15 @@ class HybridRun:
                 "_decision_hybrid_us": list(self.hybrid_us), "_decision_sweep_us": list(self.coincident_sweep_us), "_pre_step_us": list(self.pre_step_us),
                 "_adopt_us": list(self.adopt_us), "_arrival_us": list(self.arrival_us),
                 "_sweep_us": list(self.sweep_us)}
+
+
+def _costs_to(tx: float, ty: float, values_at):
+    """V from each of a list of points (x, y) [m], heading at the target (tx, ty), in one
+    ``values_at`` call: the crossover choice's batched cost (and the arrival work's)."""
+    def costs(points):
+        q = np.array([(p[0], p[1], math.atan2(ty - p[1], tx - p[0])) for p in points], float)
+        return values_at(q)
+    return costs
 
 
 def mode_controllers(tables, make) -> dict:
