@@ -37,21 +37,44 @@ SCENARIOS = ["fig6_12_a", "fig6_12_b", "fig6_12_c", "fig6_12_d", "fig6_12_e", "f
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--tables", required=True, help="default tables (build/unicycle.h5)")
+    ap.add_argument("--tables", required=True, help="the unicycle tables to fly (e.g. build/unicycle.h5)")
     ap.add_argument("--config", default=str(ROOT / "examples" / "unicycle.toml"))
     ap.add_argument("--seeds", type=int, default=12, help="runs per scenario (sensor seed, start offset)")
     ap.add_argument("--json", default="build/bench_hybrid.json")
     ap.add_argument("--realtime", type=int, default=0, metavar="PRIO",
                     help="run at SCHED_FIFO priority PRIO (1-99; needs the right to; 0: ordinary scheduling)")
     a = ap.parse_args(argv)
-    from asmpc.config import load_scenario_config, load_vehicle_config
+    from asmpc.config import ConfigError, load_scenario_config, load_vehicle_config
     from asmpc.online import Controller, load_tables
     from asmpc.onboard import set_realtime
     from asmpc.sim import run_mission
+    if a.seeds < 1:
+        ap.error(f"--seeds {a.seeds}: expected at least 1")
+    if not 0 <= a.realtime <= 99:
+        ap.error(f"--realtime {a.realtime}: expected 0 (ordinary scheduling) or a priority in 1..99")
+    out_json = Path(a.json)
+    try:                                   # checked before the runs, not after them
+        out_json.parent.mkdir(parents=True, exist_ok=True)
+        with open(out_json, "a"):          # a directory, a read-only place: refused now
+            pass
+    except OSError as e:
+        ap.error(f"--json {a.json}: {e}")
+    try:
+        cfg = load_vehicle_config(a.config)
+    except (ConfigError, OSError) as e:
+        ap.error(f"--config {a.config}: {e}")
+    try:
+        tb = load_tables(a.tables)
+    except Exception as e:                 # ArtifactError: missing, not sealed, not HDF5, ...
+        ap.error(f"--tables {a.tables}: {e}")
+    if tb.model_name != cfg.model.name:
+        ap.error(f"--tables {a.tables} were built for the {tb.model_name} model, but --config {a.config} "
+                 f"is the {cfg.model.name} model: give tables built from that config")
     if a.realtime:
-        set_realtime(a.realtime)
-    cfg = load_vehicle_config(a.config)
-    tb = load_tables(a.tables)
+        try:
+            set_realtime(a.realtime)
+        except (OSError, ValueError) as e:
+            ap.error(f"--realtime {a.realtime}: {e}")
     ctl = Controller(tb)
     ctl.warm_up()          # as an onboard process does before its loop: the step's cut times measured
     # and as it does with Python's cyclic garbage collector: off in the loop, run between

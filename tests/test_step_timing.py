@@ -134,3 +134,20 @@ def test_no_escape_cut_is_reported_when_no_maneuver_reaches_an_obstacle(small_ta
     c._esc_setup_peak_ns = c._esc_peak_ns = 1e12         # would never fit
     d = c.step((0.0, 0.0, 0.0), (6.0, 0.0, 0.0), obs)
     assert "escape test" not in d.message
+
+
+def test_warm_up_mid_mission_leaves_the_drift_observer_and_plan_alone(small_tables):
+    """warm_up between two steps of a mission with a drift observer (found by a stranger
+    trial: it reset the observer, and the next steps differed): the steps after it are those of
+    a controller never warmed up."""
+    a = Controller(small_tables, budget_us=1e7, observe_current=True)
+    b = Controller(small_tables, budget_us=1e7, observe_current=True)
+    s = (0.0, 0.0, 0.0)
+    for k in range(12):
+        da = a.step(s, (6.0, 1.0, 0.0), OBSTACLES)
+        db = b.step(s, (6.0, 1.0, 0.0), OBSTACLES)
+        assert (da.index, da.value, da.status) == (db.index, db.value, db.status), k
+        if k == 3:
+            assert b.warm_up() == 6
+        p = da.predicted_state
+        s = (float(p[0]) + 0.02, float(p[1]) - 0.01, float(p[2]))     # a small drift to observe

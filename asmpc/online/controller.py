@@ -341,7 +341,7 @@ class Controller:
             self._esc_slack_max = float(self._esc_grow.max()) if self._esc_grow.size else 0.0
         self._jall = np.full(self._N, math.inf)                      # J of every point (escape test)
         self._esc_ns = 30_000.0                                      # running estimate of one batch [ns]
-        # and its recent peak (decaying 10 % a batch): a batch costs 0.1-0.5 ms, and the budget is
+        # and its recent peak (obstacles.decaying_peak): a batch costs 0.1-0.5 ms, and the budget is
         # kept at p99.9 only if the cut plans for the slow ones, not the mean
         self._esc_peak_ns = 30_000.0
         self._esc_setup_peak_ns = 20_000.0        # the test's set-up (obstacles in reach, corners) [ns]
@@ -1237,31 +1237,29 @@ class Controller:
         target) so that the times the step plans its cuts by are measured ones, not the
         set-up's guesses: call it once after set-up, before the control loop (the first
         obstacle step of a cold controller ran up to 1.3 ms past its budget). The controller
-        decides as before afterwards (nothing else is kept: the contour cache is emptied).
+        decides as before afterwards, also mid-mission: the steps bypass the RAS plan and the
+        drift observer (they are not the vehicle's), and the contour cache is emptied.
         Returns the number of steps that ran; never raises."""
         done = 0
-        kept = (self.gamma_in_use_m, self._gpen, self._gpen_gamma)     # RAS: γ of the last real step
         try:
             g = self._value.grid
             state = np.zeros(self._n)
             for i, (rel, j) in enumerate(self._qmap):
                 if not rel:                       # velocity axes: the middle of the table
                     state[j] = 0.5 * (float(g.lower[i]) + float(g.upper[i]))
-            ix, iy, _ = self._pose_axes
             R = max(self._reach, 1e-3)
             obstacles = [(0.5 * R * math.cos(a), 0.5 * R * math.sin(a), 0.15 * R) for a in (0.6, -0.6, 1.6, -1.6)]
             wall = [(0.9 * R, y) for y in np.linspace(-0.6 * R, 0.6 * R, 13).tolist()]
             rng = self.position_range_m
             targets = [(min(2.0 * R, 0.6 * rng), 0.0, 0.0), (0.6 * R, 0.1 * R, 0.0)]
+            self._call_budget_us, self._call_keep_m = self.budget_us, self.obstacle_margin_m
             for _ in range(max(int(repeats), 0)):
                 for tgt in targets:
-                    self.step(state, tgt, obstacles, contours=[wall])
+                    self._step(time.perf_counter_ns(), state, tgt, obstacles, None, [wall])
                     done += 1
         except Exception:
             pass
         self._contours.clear()
-        self.reset()
-        self.gamma_in_use_m, self._gpen, self._gpen_gamma = kept
         return done
 
     def prepare_contours(self, contours) -> bool:
