@@ -218,3 +218,19 @@ def test_endless_or_huge_contour_inputs_are_refused_not_followed():
     assert out is None and "vertices" in why
     assert time.perf_counter() - t0 < 5.0
     assert parse_contours(None) == (None, None) and parse_contours([]) == (None, None)
+
+
+def test_contours_are_refused_by_the_obstacles_rules_not_coerced():
+    """parse_contours (what step(..., contours=) and prepare_contours read): bools, strings,
+    complex, masked or object arrays are refused as for obstacles (a stranger trial found them
+    coerced); any iterable of points is a contour, a generator too."""
+    import numpy as np
+    from asmpc.online.inputs import parse_contours
+    for bad in ([[(True, 1.0), (1.0, 2.0)]], [[("4", 1.0)]], [np.array([[1 + 1j, 2.0]])],
+                [np.ma.array([[1.0, 2.0]], mask=[[True, False]])], [np.array([[1.0, None]], dtype=object)],
+                "abc", [[(1.0, 2.0, 3.0)]]):
+        got, why = parse_contours(bad)
+        assert got is None and why, bad
+    got, why = parse_contours([((float(i), 0.0) for i in range(5)), [(0, 1), (2, 3)], np.array([[1, 2]])])
+    assert why is None and [g.shape for g in got] == [(5, 2), (2, 2), (1, 2)]
+    assert all(g.dtype == np.float64 for g in got)

@@ -22,6 +22,7 @@ of it the vehicle can reach (so the step's squared distances stay below ~1e12).
 
 from __future__ import annotations
 
+import itertools
 import math
 import numbers
 
@@ -233,12 +234,16 @@ def parse_contours(contours, max_vertices: int = 100_000, max_contours: int = 1_
     refused, not followed). Never raises."""
     if contours is None:
         return None, None
+    if isinstance(contours, (str, bytes, bytearray, memoryview, np.ma.MaskedArray)):
+        return None, f"{_a(contours)}, not an iterable of polylines"
     try:
         out, total = [], 0
         for i, c in enumerate(contours):
             if i >= max_contours:
                 return None, f"more than {max_contours} contours"
-            a = np.asarray(c, dtype=np.float64)
+            a, why = _contour_array(c, max_vertices - total)
+            if why is not None:
+                return None, f"contour {i}: {why}"
             if a.ndim != 2 or a.shape[1] != 2 or len(a) == 0:
                 return None, f"contour {i}: expected a non-empty sequence of (x, y) points, got shape {a.shape}"
             if not np.all(np.isfinite(a)):
@@ -252,6 +257,35 @@ def parse_contours(contours, max_vertices: int = 100_000, max_contours: int = 1_
         return (out or None), None
     except Exception as exc:        # ragged input, an iterator that raises, ...
         return None, f"unreadable ({_kind(exc)}: {_short(exc)})"
+
+
+def _contour_array(c, room: int):
+    """One polyline as a float64 array, or (None, reason), with the obstacles' rules: real
+    numbers only (no bool, str, complex; no masked or object arrays), never coerced; any
+    iterable of (x, y) points (a generator too), at most ``room`` + 1 of them read."""
+    if isinstance(c, np.ma.MaskedArray):
+        return None, "a masked array"
+    if isinstance(c, np.ndarray):
+        if c.dtype.kind not in _REAL_KINDS:
+            return None, f"an array of dtype {c.dtype}, not of real numbers"
+        with np.errstate(over="ignore"):
+            return c.astype(np.float64, copy=False), None
+    if isinstance(c, (str, bytes, bytearray, memoryview)):
+        return None, f"{_a(c)}, not a sequence of (x, y) points"
+    pts = c if type(c) in (list, tuple) else list(itertools.islice(iter(c), max(room, 0) + 1))
+    if len(pts) > room:
+        return np.zeros((len(pts), 2)), None          # the caller counts and refuses
+    for p in pts:                                      # fast path: pairs of Python / numpy reals
+        if not (type(p) in (tuple, list) and len(p) == 2 and type(p[0]) in _FAST_TYPES
+                and type(p[1]) in _FAST_TYPES):
+            break
+    else:
+        return np.array(pts, dtype=np.float64).reshape(-1, 2), None
+    for k, p in enumerate(pts):
+        v, why = parse_vector(p, 2)
+        if why is not None:
+            return None, f"point {k}: {why}"
+    return np.array([parse_vector(p, 2)[0] for p in pts], dtype=np.float64).reshape(-1, 2), None
 
 
 def _short(exc) -> str:
